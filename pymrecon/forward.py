@@ -1,0 +1,107 @@
+"""The forward model: pre-impact state -> impact -> motion to rest -> rest positions."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pymrecon.core.frames import local_to_global
+from pymrecon.crash import Crash, collide
+from pymrecon.errors import InputError
+from pymrecon.scenario import (
+    ImpactModel,
+    PreImpact,
+    RestEvidence,
+    Scenario,
+    Scene,
+    SimulationSettings,
+)
+from pymrecon.simulation import BodyStart, MotionResult, simulate_motion
+from pymrecon.vehicle import Vehicle
+
+Vec = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ForwardResult:
+    """Outcome of one pre-impact state. ``motion`` is None when the impact is not physical."""
+
+    pre_impact: PreImpact
+    crash: Crash
+    motion: MotionResult | None
+    markers_rest_m: Vec | None  #: (2 vehicles, 2 markers, 2) simulated rest marker positions
+
+    @property
+    def feasible(self) -> bool:
+        return self.crash.feasible
+
+    def rest_error_mm(self, evidence: tuple[RestEvidence, RestEvidence]) -> Vec:
+        """Per vehicle: root of the summed squared marker distances to the evidence, mm."""
+        if self.markers_rest_m is None:
+            raise ValueError("an infeasible impact has no rest positions")
+        measured = np.array([e.points() for e in evidence], dtype=float)
+        d2 = np.sum((self.markers_rest_m - measured) ** 2, axis=-1)
+        return 1000.0 * np.sqrt(d2.sum(axis=1))
+
+    def fitness_mm(self, evidence: tuple[RestEvidence, RestEvidence]) -> float:
+        """The paper's evaluation function: sqrt of the sum of squared distances of the
+        four marker points (two per vehicle) to their measured rest positions, mm."""
+        return float(np.sqrt(np.sum(self.rest_error_mm(evidence) ** 2)))
+
+    def evidence(self) -> tuple[RestEvidence, RestEvidence]:
+        """The simulated rest positions written as evidence (how synthetic cases are built)."""
+        if self.markers_rest_m is None:
+            raise ValueError("an infeasible impact has no rest positions")
+        m = self.markers_rest_m
+        return tuple(  # type: ignore[return-value]
+            RestEvidence(
+                front_m=(float(m[i, 0, 0]), float(m[i, 0, 1])),
+                rear_m=(float(m[i, 1, 0]), float(m[i, 1, 1])),
+            )
+            for i in range(2)
+        )
+
+
+def run_forward(
+    vehicles: tuple[Vehicle, Vehicle],
+    pre: PreImpact,
+    impact: ImpactModel,
+    scene: Scene,
+    settings: SimulationSettings,
+) -> ForwardResult:
+    """Impact then motion to rest of one pre-impact state."""
+    crash = collide(vehicles, pre, impact)
+    if not crash.feasible:
+        return ForwardResult(pre, crash, None, None)
+    starts = [
+        BodyStart(v, c.position_m, c.heading_rad, c.velocity_after_mps, c.yaw_rate_after_radps)
+        for v, c in zip(vehicles, crash.vehicles(), strict=True)
+    ]
+    motion = simulate_motion(
+        starts,
+        scene,
+        settings,
+        contact_restitution=impact.restitution,
+        contact_friction=impact.secondary_friction,
+    )
+    markers = np.stack(
+        [
+            local_to_global(
+                v.markers_local(), motion.rest_position_m[i], motion.rest_heading_rad[i]
+            )
+            for i, v in enumerate(vehicles)
+        ]
+    )
+    return ForwardResult(pre, crash, motion, markers)
+
+
+def simulate(scenario: Scenario, pre_impact: PreImpact | None = None) -> ForwardResult:
+    """Run the forward model of a scenario from its pre-impact state (or the one given)."""
+    pre = pre_impact or scenario.pre_impact
+    if pre is None:
+        raise InputError(
+            "pre_impact", "the scenario has no pre-impact state to simulate", scenario.source
+        )
+    return run_forward(scenario.vehicles, pre, scenario.impact, scenario.scene, scenario.simulation)

@@ -1,0 +1,143 @@
+"""Forward results as plain data (JSON) and the trajectory as CSV, in people's units."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pymrecon import __version__
+from pymrecon.forward import ForwardResult
+from pymrecon.io.atomic import write_text_atomic
+from pymrecon.scenario import VEHICLE_KEYS, Scenario
+from pymrecon.units import mps_to_kmh, rad_to_deg, wrap_deg
+
+
+def _speed_dir(v: np.ndarray) -> tuple[float, float]:
+    return mps_to_kmh(float(np.hypot(v[0], v[1]))), wrap_deg(rad_to_deg(math.atan2(v[1], v[0])))
+
+
+def _r(x: float, nd: int = 6) -> float:
+    return round(float(x), nd)
+
+
+def forward_to_dict(scenario: Scenario, result: ForwardResult) -> dict[str, Any]:
+    """Everything `pymrecon simulate` reports, as JSON-ready data."""
+    crash = result.crash
+    sol = crash.solution
+    out: dict[str, Any] = {
+        "pymrecon_version": __version__,
+        "scenario": scenario.source or scenario.name,
+        "impact": {
+            "feasible": crash.feasible,
+            "reason": crash.reason,
+            "collision_place_m": [_r(v) for v in crash.collision_place_m],
+            "normal_deg": _r(wrap_deg(rad_to_deg(crash.normal_angle_rad))),
+            "restitution": scenario.impact.restitution,
+            "impulse_ratio": scenario.impact.impulse_ratio,
+            "critical_ratio": _r(float(sol.critical_ratio))
+            if math.isfinite(float(sol.critical_ratio))
+            else None,
+            "closing_speed_kmh": _r(mps_to_kmh(float(sol.closing_speed))),
+            "energy_dissipated_kj": _r(crash.energy_dissipated_j / 1000.0),
+        },
+        "vehicles": {},
+    }
+    evidence = scenario.evidence
+    errors = result.rest_error_mm(evidence) if (evidence and result.feasible) else None
+    for i, (key, vehicle, vc) in enumerate(
+        zip(VEHICLE_KEYS, scenario.vehicles, crash.vehicles(), strict=True)
+    ):
+        state = result.pre_impact.states()[i]
+        face, offset = vehicle.face_of_part(state.part_m)
+        post_speed, post_dir = _speed_dir(vc.velocity_after_mps)
+        dv_speed, dv_dir = _speed_dir(vc.delta_v_mps)
+        entry: dict[str, Any] = {
+            "name": vehicle.name,
+            "pre_impact": {
+                "speed_kmh": state.speed_kmh,
+                "heading_deg": state.heading_deg,
+                "collided_part": {
+                    "face": face,
+                    "offset_m": _r(offset),
+                    "perimeter_m": _r(state.part_m),
+                },
+                "position_m": [_r(v) for v in vc.position_m],
+            },
+            "post_impact": {
+                "speed_kmh": _r(post_speed),
+                "direction_deg": _r(post_dir),
+                "velocity_mps": [_r(v) for v in vc.velocity_after_mps],
+                "yaw_rate_degps": _r(rad_to_deg(vc.yaw_rate_after_radps)),
+            },
+            "delta_v_kmh": _r(dv_speed),
+            "delta_v_direction_deg": _r(dv_dir),
+        }
+        if result.motion is not None and result.markers_rest_m is not None:
+            m = result.motion
+            stop = float(m.stop_time_s[i])
+            entry["rest_pose"] = {
+                "x_m": _r(m.rest_position_m[i, 0]),
+                "y_m": _r(m.rest_position_m[i, 1]),
+                "heading_deg": _r(rad_to_deg(m.rest_heading_rad[i])),
+            }
+            entry["rest_markers_m"] = {
+                "front": [_r(v) for v in result.markers_rest_m[i, 0]],
+                "rear": [_r(v) for v in result.markers_rest_m[i, 1]],
+            }
+            entry["stop_time_s"] = _r(stop) if math.isfinite(stop) else None
+        if errors is not None:
+            entry["rest_error_mm"] = _r(errors[i], 3)
+        out["vehicles"][key] = entry
+    if result.motion is not None:
+        m = result.motion
+        out["motion"] = {
+            "dt_s": scenario.simulation.dt_s,
+            "end_time_s": _r(m.end_time_s),
+            "time_limit_s": scenario.simulation.time_limit_s,
+            "time_limit_reached": m.time_limit_reached,
+            "steps": m.steps,
+            "secondary_contact_times_s": [_r(t) for t in m.secondary_contact_times_s],
+        }
+    if errors is not None:
+        out["fitness_mm"] = _r(float(np.sqrt(np.sum(errors**2))), 3)
+    return out
+
+
+def trajectory_csv(scenario: Scenario, result: ForwardResult) -> str:
+    """One row per recorded frame and vehicle: time_s, vehicle, x_m, y_m, heading_deg."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(["time_s", "vehicle", "x_m", "y_m", "heading_deg"])
+    if result.motion is not None:
+        tr = result.motion.trajectory
+        for f, t in enumerate(tr.time_s):
+            for i, key in enumerate(VEHICLE_KEYS):
+                x, y = tr.position_m[f, i]
+                writer.writerow(
+                    [
+                        f"{t:.4f}",
+                        key,
+                        f"{x:.6f}",
+                        f"{y:.6f}",
+                        f"{rad_to_deg(tr.heading_rad[f, i]):.4f}",
+                    ]
+                )
+    return buf.getvalue()
+
+
+def write_forward_outputs(
+    directory: str | Path, scenario: Scenario, result: ForwardResult
+) -> list[Path]:
+    """simulation.json and trajectory.csv in ``directory``, each written atomically."""
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    paths = [d / "simulation.json", d / "trajectory.csv"]
+    write_text_atomic(paths[0], json.dumps(forward_to_dict(scenario, result), indent=2) + "\n")
+    write_text_atomic(paths[1], trajectory_csv(scenario, result))
+    return paths

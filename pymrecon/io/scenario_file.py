@@ -1,0 +1,455 @@
+"""Scenario files (TOML): strict reading into a Scenario, and writing evidence back.
+
+Every problem is an InputError naming the file, the dotted field and what is wrong;
+unknown keys are refused with the closest valid name suggested.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import tomlkit
+
+from pymrecon import __version__
+from pymrecon.core.frames import local_to_global
+from pymrecon.core.outline import FACES
+from pymrecon.errors import InputError
+from pymrecon.io.atomic import write_text_atomic
+from pymrecon.scenario import (
+    VEHICLE_KEYS,
+    Bound,
+    ImpactModel,
+    PreImpact,
+    RestEvidence,
+    Scenario,
+    Scene,
+    SearchSpace,
+    SimulationSettings,
+    VehicleState,
+)
+from pymrecon.units import deg_to_rad
+from pymrecon.vehicle import Vehicle
+
+_MISSING = object()
+
+VEHICLE_FIELDS = (
+    "mass_kg",
+    "yaw_inertia_kgm2",
+    "length_m",
+    "width_m",
+    "cm_to_front_axle_m",
+    "cm_to_rear_axle_m",
+    "front_track_m",
+    "rear_track_m",
+    "front_overhang_m",
+    "drag_cx",
+    "drag_cy",
+    "yaw_moment_cmz",
+    "frontal_area_m2",
+)
+STATE_FIELDS = ("speed_kmh", "heading_deg", "sideslip_deg", "yaw_rate_degps")
+SEARCH_SETTINGS = {
+    "population": int,
+    "generations": int,
+    "elite": int,
+    "crossover_fraction": float,
+    "threshold_mm": float,
+    "seed": int,
+    "mutation_sigma": float,
+    "mutation_probability": float,
+}
+GLOBAL_GENES = ("collision_x_m", "collision_y_m", "restitution", "impulse_ratio")
+VEHICLE_GENES = ("speed_kmh", "heading_deg", "sideslip_deg", "yaw_rate_degps")
+
+
+class _Table:
+    """A TOML table read strictly: typed getters, and unknown keys refused at the end."""
+
+    def __init__(self, data: dict[str, Any], path: str, source: str) -> None:
+        self.data = data
+        self.path = path
+        self.source = source
+        self.used: set[str] = set()
+        self.known: set[str] = set()
+
+    def field(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else key
+
+    def error(self, key: str, problem: str) -> InputError:
+        return InputError(self.field(key), problem, self.source)
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def raw(self, key: str, default: Any = _MISSING) -> Any:
+        self.used.add(key)
+        if key not in self.data:
+            if default is _MISSING:
+                raise self.error(key, "is required")
+            return default
+        return self.data[key]
+
+    def number(self, key: str, default: Any = _MISSING) -> Any:
+        value = self.raw(key, default)
+        if value is default and key not in self.data:
+            return value
+        return self._number(key, value)
+
+    def _number(self, key: str, value: Any) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(key, f"must be a number, got {_show(value)}")
+        if not math.isfinite(value):
+            raise self.error(key, f"must be finite, got {value}")
+        return float(value)
+
+    def integer(self, key: str, default: Any = _MISSING) -> Any:
+        value = self.raw(key, default)
+        if key not in self.data:
+            return value
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(key, f"must be a whole number, got {_show(value)}")
+        return value
+
+    def text(self, key: str, default: Any = _MISSING) -> Any:
+        value = self.raw(key, default)
+        if key in self.data and not isinstance(value, str):
+            raise self.error(key, f"must be a string, got {_show(value)}")
+        return value
+
+    def point(self, key: str, default: Any = _MISSING) -> Any:
+        value = self.raw(key, default)
+        if key not in self.data:
+            return value
+        if not isinstance(value, list) or len(value) != 2:
+            raise self.error(key, f"must be [x, y] in metres, got {_show(value)}")
+        return (self._number(key, value[0]), self._number(key, value[1]))
+
+    def table(self, key: str, required: bool = True) -> _Table | None:
+        value = self.raw(key, _MISSING if required else None)
+        if value is None:
+            return None
+        if not isinstance(value, dict):
+            raise self.error(key, f"must be a table, got {_show(value)}")
+        return _Table(value, self.field(key), self.source)
+
+    def finish(self) -> None:
+        for key in self.data:
+            if key not in self.used:
+                close = difflib.get_close_matches(key, sorted(self.used | self.known), n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+                raise self.error(key, f"unknown key{hint}")
+
+    def expect(self, *keys: str) -> _Table:
+        """Declare keys that are valid here even when absent (for suggestions)."""
+        self.known = set(keys)
+        return self
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, dict):
+        return "a table"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    return repr(value)
+
+
+def _wrap(error: InputError, table: _Table) -> InputError:
+    return error.within(table.path, table.source)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file."""
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError("", "no such file", source) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError("", f"cannot read: {exc}", source) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError("", f"not valid TOML: {exc}", source) from None
+    return scenario_from_dict(data, source)
+
+
+def scenario_from_dict(data: dict[str, Any], source: str = "<scenario>") -> Scenario:
+    """Build a Scenario from parsed TOML data (the same checks as a file)."""
+    top = _Table(data, "", source).expect(
+        "name",
+        "description",
+        "scene",
+        "vehicles",
+        "impact",
+        "simulation",
+        "pre_impact",
+        "evidence",
+        "search",
+    )
+    name = top.text("name", "")
+    description = top.text("description", "")
+    scene = _scene(top.table("scene", required=False), source)
+    vehicles_t = top.table("vehicles")
+    assert vehicles_t is not None
+    vehicles = tuple(_vehicle(_sub(vehicles_t, key), key) for key in VEHICLE_KEYS)
+    vehicles_t.finish()
+    impact = _impact(top.table("impact", required=False), source)
+    simulation = _simulation(top.table("simulation", required=False), source)
+    pre_t = top.table("pre_impact", required=False)
+    pre = _pre_impact(pre_t, vehicles) if pre_t else None
+    ev_t = top.table("evidence", required=False)
+    evidence = _evidence(ev_t, vehicles) if ev_t else None
+    search_t = top.table("search", required=False)
+    search = _search(search_t, vehicles) if search_t else None
+    top.finish()
+    return Scenario(
+        vehicles=vehicles,  # type: ignore[arg-type]
+        scene=scene,
+        impact=impact,
+        pre_impact=pre,
+        evidence=evidence,
+        simulation=simulation,
+        search=search,
+        name=name,
+        description=description,
+        source=source,
+    )
+
+
+def _sub(table: _Table, key: str) -> _Table:
+    sub = table.table(key)
+    assert sub is not None
+    return sub
+
+
+def _build(cls: type, table: _Table, kwargs: dict[str, Any]) -> Any:
+    try:
+        return cls(**kwargs)
+    except InputError as exc:
+        raise _wrap(exc, table) from None
+
+
+def _scene(t: _Table | None, source: str) -> Scene:
+    if t is None:
+        return Scene()
+    t.expect("mu", "g_mps2", "air_density_kgpm3")
+    kwargs = {k: t.number(k) for k in ("mu", "g_mps2", "air_density_kgpm3") if t.has(k)}
+    t.finish()
+    return _build(Scene, t, kwargs)
+
+
+def _vehicle(t: _Table, key: str) -> Vehicle:
+    t.expect(*VEHICLE_FIELDS, "name", "radius_of_gyration_m")
+    kwargs: dict[str, Any] = {"name": t.text("name", key)}
+    for f in VEHICLE_FIELDS:
+        if t.has(f):
+            kwargs[f] = t.number(f)
+    if t.has("radius_of_gyration_m"):
+        if "yaw_inertia_kgm2" in kwargs:
+            raise t.error(
+                "radius_of_gyration_m", "give yaw_inertia_kgm2 or radius_of_gyration_m, not both"
+            )
+        rzz = t.number("radius_of_gyration_m")
+        if rzz <= 0:
+            raise t.error("radius_of_gyration_m", f"must be > 0, got {rzz:g}")
+        if "mass_kg" in kwargs:
+            kwargs["yaw_inertia_kgm2"] = kwargs["mass_kg"] * rzz * rzz
+    for required in (
+        "mass_kg",
+        "length_m",
+        "width_m",
+        "cm_to_front_axle_m",
+        "cm_to_rear_axle_m",
+        "front_track_m",
+        "rear_track_m",
+    ):
+        if required not in kwargs:
+            raise t.error(required, "is required")
+    if "yaw_inertia_kgm2" not in kwargs:
+        raise t.error("yaw_inertia_kgm2", "is required (or radius_of_gyration_m)")
+    t.finish()
+    return _build(Vehicle, t, kwargs)
+
+
+def _impact(t: _Table | None, source: str) -> ImpactModel:
+    if t is None:
+        return ImpactModel()
+    t.expect("restitution", "impulse_ratio", "contact_normal", "secondary_friction")
+    kwargs: dict[str, Any] = {
+        k: t.number(k) for k in ("restitution", "impulse_ratio", "secondary_friction") if t.has(k)
+    }
+    if t.has("contact_normal"):
+        value = t.raw("contact_normal")
+        if isinstance(value, str):
+            kwargs["contact_normal"] = value
+        else:
+            kwargs["contact_normal"] = t.number("contact_normal")
+    t.finish()
+    return _build(ImpactModel, t, kwargs)
+
+
+def _simulation(t: _Table | None, source: str) -> SimulationSettings:
+    if t is None:
+        return SimulationSettings()
+    keys = ("dt_s", "time_limit_s", "frame_rate_hz")
+    t.expect(*keys)
+    kwargs = {k: t.number(k) for k in keys if t.has(k)}
+    t.finish()
+    return _build(SimulationSettings, t, kwargs)
+
+
+def _part(t: _Table, key: str, vehicle: Vehicle, ranged: bool = False) -> Any:
+    """A collided part written as {face = "...", offset_m = ...} -> perimeter coordinate."""
+    part = t.table(key)
+    assert part is not None
+    part.expect("face", "offset_m")
+    face = part.text("face")
+    if face not in FACES:
+        close = difflib.get_close_matches(face, FACES, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise part.error("face", f"must be one of {', '.join(FACES)}, got {face!r}{hint}")
+    half = vehicle.half_width_m if face in ("front", "rear") else 0.5 * vehicle.length_m
+    if ranged:
+        bound = _bound(part, "offset_m")
+        for value in (bound.low, bound.high):
+            if abs(value) > half + 1e-9:
+                raise part.error(
+                    "offset_m", f"{value:g} m is off the {face} face (|offset| <= {half:g} m)"
+                )
+        part.finish()
+        ends = sorted(vehicle.part_from_face(face, v) for v in (bound.low, bound.high))
+        if (ends[1] - ends[0]) > 0.5 * vehicle.perimeter_m:  # the range spans s = 0
+            ends = [ends[1] - vehicle.perimeter_m, ends[0]]
+        return Bound(ends[0], ends[1])
+    offset = part.number("offset_m", 0.0)
+    if abs(offset) > half + 1e-9:
+        raise part.error(
+            "offset_m", f"{offset:g} m is off the {face} face (|offset| <= {half:g} m)"
+        )
+    part.finish()
+    return vehicle.part_from_face(face, offset)
+
+
+def _pre_impact(t: _Table, vehicles: tuple[Vehicle, ...]) -> PreImpact:
+    t.expect("collision_place_m", *VEHICLE_KEYS)
+    place = t.point("collision_place_m")
+    states = []
+    for key, vehicle in zip(VEHICLE_KEYS, vehicles, strict=True):
+        st = _sub(t, key)
+        st.expect(*STATE_FIELDS, "collided_part")
+        kwargs = {
+            f: st.number(f) for f in STATE_FIELDS if st.has(f) or f in ("speed_kmh", "heading_deg")
+        }
+        kwargs["part_m"] = _part(st, "collided_part", vehicle)
+        st.finish()
+        states.append(_build(VehicleState, st, kwargs))
+    t.finish()
+    return _build(PreImpact, t, {"collision_place_m": place, "a": states[0], "b": states[1]})
+
+
+def _evidence(t: _Table, vehicles: tuple[Vehicle, ...]) -> tuple[RestEvidence, RestEvidence]:
+    t.expect("source", *VEHICLE_KEYS)
+    t.text("source", "")  # provenance of the measurements, for the record
+    out = []
+    for key, vehicle in zip(VEHICLE_KEYS, vehicles, strict=True):
+        ev = _sub(t, key)
+        ev.expect("front_m", "rear_m", "rest_pose")
+        if ev.has("rest_pose"):
+            if ev.has("front_m") or ev.has("rear_m"):
+                raise ev.error("rest_pose", "give rest_pose or front_m and rear_m, not both")
+            pose = _sub(ev, "rest_pose")
+            pose.expect("x_m", "y_m", "heading_deg")
+            cm = (pose.number("x_m"), pose.number("y_m"))
+            heading = deg_to_rad(pose.number("heading_deg"))
+            pose.finish()
+            pts = local_to_global(vehicle.markers_local(), cm, heading)
+            kwargs = {"front_m": tuple(map(float, pts[0])), "rear_m": tuple(map(float, pts[1]))}
+        else:
+            kwargs = {"front_m": ev.point("front_m"), "rear_m": ev.point("rear_m")}
+        ev.finish()
+        out.append(_build(RestEvidence, ev, kwargs))
+    t.finish()
+    return (out[0], out[1])
+
+
+def _bound(t: _Table, key: str) -> Bound:
+    value = t.raw(key)
+    if isinstance(value, list):
+        if len(value) != 2:
+            raise t.error(key, f"must be [low, high], got {_show(value)}")
+        low, high = (t._number(key, v) for v in value)
+        kwargs: dict[str, Any] = {"low": low, "high": high}
+    elif isinstance(value, dict):
+        b = _Table(value, t.field(key), t.source).expect("low", "high", "likely", "spread")
+        kwargs = {k: b.number(k) for k in ("low", "high")}
+        for k in ("likely", "spread"):
+            if b.has(k):
+                kwargs[k] = b.number(k)
+        b.finish()
+    elif isinstance(value, (int, float)) and not isinstance(value, bool):
+        fixed = t._number(key, value)
+        kwargs = {"low": fixed, "high": fixed}
+    else:
+        raise t.error(key, f"must be [low, high], a table or a number, got {_show(value)}")
+    try:
+        return Bound(**kwargs)
+    except InputError as exc:
+        raise InputError(
+            t.field(key) + (f".{exc.field}" if exc.field else ""), exc.problem, t.source
+        ) from None
+
+
+def _search(t: _Table, vehicles: tuple[Vehicle, ...]) -> SearchSpace:
+    t.expect(*SEARCH_SETTINGS, "bounds")
+    settings: dict[str, float | int] = {}
+    for key, kind in SEARCH_SETTINGS.items():
+        if t.has(key):
+            settings[key] = t.integer(key) if kind is int else t.number(key)
+    bounds: dict[str, Bound] = {}
+    bt = t.table("bounds", required=False)
+    if bt is not None:
+        bt.expect(*GLOBAL_GENES, *VEHICLE_KEYS)
+        for gene in GLOBAL_GENES:
+            if bt.has(gene):
+                bounds[gene] = _bound(bt, gene)
+        for key, vehicle in zip(VEHICLE_KEYS, vehicles, strict=True):
+            if not bt.has(key):
+                continue
+            vt = _sub(bt, key)
+            vt.expect(*VEHICLE_GENES, "collided_part")
+            for gene in VEHICLE_GENES:
+                if vt.has(gene):
+                    bounds[f"{key}.{gene}"] = _bound(vt, gene)
+            if vt.has("collided_part"):
+                bounds[f"{key}.part_m"] = _part(vt, "collided_part", vehicle, ranged=True)
+            vt.finish()
+        bt.finish()
+    t.finish()
+    return SearchSpace(bounds=bounds, settings=settings)
+
+
+def write_evidence(
+    path: str | Path,
+    evidence: tuple[RestEvidence, RestEvidence],
+    note: str = "",
+) -> None:
+    """Replace the [evidence] of a scenario file, keeping its comments and layout."""
+    text = Path(path).read_text(encoding="utf-8")
+    doc = tomlkit.parse(text)
+    table = tomlkit.table()
+    table.add("source", f"simulated by pymrecon {__version__}{note}")
+    for key, ev in zip(VEHICLE_KEYS, evidence, strict=True):
+        sub = tomlkit.table()
+        sub.add("front_m", [round(v, 6) for v in ev.front_m])
+        sub.add("rear_m", [round(v, 6) for v in ev.rear_m])
+        table.add(key, sub)
+    if "evidence" in doc:
+        doc["evidence"] = table
+    else:
+        doc.add(tomlkit.nl())
+        doc.add("evidence", table)
+    write_text_atomic(path, tomlkit.dumps(doc))

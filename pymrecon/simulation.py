@@ -1,0 +1,240 @@
+"""Post-impact motion to rest on Pymunk (paper section 2.4).
+
+Each vehicle is a Pymunk polygon body (its outline) with explicit mass and moment. Before
+every step the four locked-wheel friction forces and the aerodynamic terms of every body
+are computed at once with numpy (pymrecon.core.tyres) and written through ``pymunk.batch``;
+Pymunk integrates. The analytic impulse is the crash: the contact of the vehicles that
+collided is ignored until they first separate, after which any new contact (a secondary
+impact) is resolved by Pymunk's contact solver. Rest is detected here (Pymunk never
+sleeps a body under forces). No deap or matplotlib here.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+import pymunk.batch as batch
+from numpy.typing import NDArray
+
+from pymrecon.core import tyres
+from pymrecon.scenario import Scene, SimulationSettings
+from pymrecon.vehicle import Vehicle
+
+Vec = NDArray[np.float64]
+
+#: Allowed penetration of Pymunk contacts, m (Pymunk's default 0.1 would be 10 cm).
+COLLISION_SLOP_M = 1e-4
+VEHICLE_COLLISION_TYPE = 1
+
+_READ = (
+    batch.BodyFields.POSITION
+    | batch.BodyFields.ANGLE
+    | batch.BodyFields.VELOCITY
+    | batch.BodyFields.ANGULAR_VELOCITY
+)
+_WRITE = (
+    batch.BodyFields.VELOCITY
+    | batch.BodyFields.ANGULAR_VELOCITY
+    | batch.BodyFields.FORCE
+    | batch.BodyFields.TORQUE
+)
+
+
+@dataclass(frozen=True)
+class BodyStart:
+    """A vehicle's state just after the impact (global frame, SI)."""
+
+    vehicle: Vehicle
+    position_m: Vec
+    heading_rad: float
+    velocity_mps: Vec
+    yaw_rate_radps: float
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Poses recorded at a fixed frame interval, and at the end of the run."""
+
+    time_s: Vec  #: (F,)
+    position_m: Vec  #: (F, N, 2) CM positions
+    heading_rad: Vec  #: (F, N)
+
+
+@dataclass(frozen=True)
+class MotionResult:
+    """Where the vehicles came to rest and how they got there."""
+
+    rest_position_m: Vec  #: (N, 2) CM positions at the end
+    rest_heading_rad: Vec  #: (N,)
+    stop_time_s: Vec  #: (N,) time each body came to rest (nan: still moving at the limit)
+    end_time_s: float
+    time_limit_reached: bool
+    steps: int
+    trajectory: Trajectory
+    secondary_contact_times_s: tuple[float, ...]  #: start of each later vehicle contact
+
+
+class _InitialContact:
+    """Ignores the crash contact of given body pairs until they first separate."""
+
+    def __init__(self, pairs: Sequence[tuple[int, int]], index_of: dict[pymunk.Shape, int]) -> None:
+        self.pending = {frozenset(p) for p in pairs}
+        self.touched: set[frozenset[int]] = set()
+        self.index_of = index_of
+        self.secondary_times: list[float] = []
+        self.time = 0.0
+
+    def _key(self, arbiter: pymunk.Arbiter) -> frozenset[int]:
+        a, b = arbiter.shapes
+        return frozenset((self.index_of[a], self.index_of[b]))
+
+    def begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        key = self._key(arbiter)
+        if key in self.pending:
+            arbiter.process_collision = False
+            self.touched.add(key)
+        else:
+            self.secondary_times.append(self.time)
+
+    def pre_solve(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        if self._key(arbiter) in self.pending:
+            arbiter.process_collision = False
+
+    def separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        if not arbiter.is_removal:  # also called when the space is freed
+            self.pending.discard(self._key(arbiter))
+
+    def after_first_step(self) -> None:
+        """Pairs that did not touch in the first step are free from the start."""
+        self.pending &= self.touched
+
+
+def simulate_motion(
+    starts: Sequence[BodyStart],
+    scene: Scene,
+    settings: SimulationSettings,
+    *,
+    crash_pairs: Sequence[tuple[int, int]] = ((0, 1),),
+    contact_restitution: float = 0.1,
+    contact_friction: float = 0.3,
+) -> MotionResult:
+    """Simulate the bodies from their post-impact states until all rest or time runs out."""
+    n = len(starts)
+    dt = settings.dt_s
+    space = pymunk.Space()
+    space.collision_slop = COLLISION_SLOP_M
+    space.gravity = (0.0, 0.0)
+    index_of: dict[pymunk.Shape, int] = {}
+    for i, start in enumerate(starts):
+        vehicle = start.vehicle
+        body = pymunk.Body(vehicle.mass_kg, vehicle.yaw_inertia_kgm2)
+        body.position = (float(start.position_m[0]), float(start.position_m[1]))
+        body.angle = float(start.heading_rad)
+        body.velocity = (float(start.velocity_mps[0]), float(start.velocity_mps[1]))
+        body.angular_velocity = float(start.yaw_rate_radps)
+        shape = pymunk.Poly(body, [tuple(p) for p in vehicle.outline_local().tolist()])
+        shape.elasticity = contact_restitution
+        shape.friction = contact_friction
+        shape.collision_type = VEHICLE_COLLISION_TYPE
+        space.add(body, shape)
+        index_of[shape] = i
+    contact = _InitialContact(crash_pairs, index_of)
+    space.on_collision(
+        VEHICLE_COLLISION_TYPE,
+        VEHICLE_COLLISION_TYPE,
+        begin=contact.begin,
+        pre_solve=contact.pre_solve,
+        separate=contact.separate,
+    )
+
+    vehicles = [s.vehicle for s in starts]
+    mass = np.array([v.mass_kg for v in vehicles])
+    wheels = np.stack([v.wheels_local() for v in vehicles])
+    wheel_friction = scene.mu * mass * scene.g_mps2 / 4.0
+    cap_mass = tyres.wheel_cap_mass(mass, [v.yaw_inertia_kgm2 for v in vehicles], wheels)
+    aero = np.array([_aero(s, scene) for s in starts])
+    speed_threshold = np.full(n, scene.mu * scene.g_mps2 * dt)
+    yaw_threshold = np.array(
+        [
+            tyres.spin_deceleration(
+                scene.mu, scene.g_mps2, v.wheels_local(), v.radius_of_gyration_m
+            )
+            * dt
+            for v in vehicles
+        ]
+    )
+
+    read, write = batch.Buffer(), batch.Buffer()
+    out = np.zeros((n, 6))
+    write.set_float_buf(out)
+    stride = max(1, round(1.0 / (settings.frame_rate_hz * dt)))
+    max_steps = math.ceil(settings.time_limit_s / dt - 1e-9)
+    frames_t: list[float] = []
+    frames: list[Vec] = []
+    stop_time = np.full(n, np.nan)
+    step = 0
+    state = np.empty((n, 6))
+    while True:
+        read.clear()
+        batch.get_space_bodies(space, _READ, read)
+        state[:] = np.frombuffer(read.float_buf(), dtype=float).reshape(n, 6)
+        rest = tyres.at_rest(state[:, 3:5], state[:, 5], speed_threshold, yaw_threshold)
+        newly = rest & np.isnan(stop_time)
+        stop_time[newly] = step * dt
+        stop_time[~rest] = np.nan
+        if step % stride == 0 or rest.all() or step >= max_steps:
+            frames_t.append(step * dt)
+            frames.append(state[:, 0:3].copy())
+        if rest.all() or step >= max_steps:
+            break
+        force, torque = tyres.chassis_forces(
+            state[:, 2], state[:, 3:5], state[:, 5], wheels, wheel_friction, cap_mass, aero, dt
+        )
+        out[:, 0:2] = state[:, 3:5]
+        out[:, 2] = state[:, 5]
+        out[:, 3:5] = force
+        out[:, 5] = torque
+        out[rest] = 0.0
+        batch.set_space_bodies(space, _WRITE, write)
+        contact.time = step * dt
+        space.step(dt)
+        if step == 0:
+            contact.after_first_step()
+        step += 1
+
+    poses = np.stack(frames)
+    return MotionResult(
+        rest_position_m=state[:, 0:2].copy(),
+        rest_heading_rad=state[:, 2].copy(),
+        stop_time_s=stop_time,
+        end_time_s=step * dt,
+        time_limit_reached=not bool(rest.all()),
+        steps=step,
+        trajectory=Trajectory(
+            time_s=np.array(frames_t), position_m=poses[:, :, 0:2], heading_rad=poses[:, :, 2]
+        ),
+        secondary_contact_times_s=tuple(contact.secondary_times),
+    )
+
+
+def _aero(start: BodyStart, scene: Scene) -> tuple[float, float, float]:
+    """The paper's linear aero damping about the body-frame speeds just after impact."""
+    v = start.vehicle
+    c, s = math.cos(start.heading_rad), math.sin(start.heading_rad)
+    u0 = c * start.velocity_mps[0] + s * start.velocity_mps[1]
+    v0 = -s * start.velocity_mps[0] + c * start.velocity_mps[1]
+    return tyres.aero_coefficients(
+        scene.air_density_kgpm3,
+        v.drag_cx,
+        v.drag_cy,
+        v.yaw_moment_cmz,
+        v.frontal_area_m2,
+        v.wheelbase_m,
+        u0,
+        v0,
+        start.yaw_rate_radps,
+    )
