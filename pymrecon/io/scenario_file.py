@@ -9,6 +9,7 @@ from __future__ import annotations
 import difflib
 import math
 import tomllib
+from dataclasses import MISSING, fields
 from pathlib import Path
 from typing import Any
 
@@ -36,20 +37,10 @@ from pymrecon.vehicle import Vehicle
 
 _MISSING = object()
 
-VEHICLE_FIELDS = (
-    "mass_kg",
-    "yaw_inertia_kgm2",
-    "length_m",
-    "width_m",
-    "cm_to_front_axle_m",
-    "cm_to_rear_axle_m",
-    "front_track_m",
-    "rear_track_m",
-    "front_overhang_m",
-    "drag_cx",
-    "drag_cy",
-    "yaw_moment_cmz",
-    "frontal_area_m2",
+VEHICLE_FIELDS = tuple(f.name for f in fields(Vehicle) if f.name != "name")
+#: Vehicle fields without a default (the yaw inertia may come as a radius of gyration).
+REQUIRED_VEHICLE_FIELDS = tuple(
+    f.name for f in fields(Vehicle) if f.default is MISSING and f.name != "yaw_inertia_kgm2"
 )
 STATE_FIELDS = ("speed_kmh", "heading_deg", "sideslip_deg", "yaw_rate_degps")
 SEARCH_SETTINGS = {
@@ -258,15 +249,7 @@ def _vehicle(t: _Table, key: str) -> Vehicle:
             raise t.error("radius_of_gyration_m", f"must be > 0, got {rzz:g}")
         if "mass_kg" in kwargs:
             kwargs["yaw_inertia_kgm2"] = kwargs["mass_kg"] * rzz * rzz
-    for required in (
-        "mass_kg",
-        "length_m",
-        "width_m",
-        "cm_to_front_axle_m",
-        "cm_to_rear_axle_m",
-        "front_track_m",
-        "rear_track_m",
-    ):
+    for required in REQUIRED_VEHICLE_FIELDS:
         if required not in kwargs:
             raise t.error(required, "is required")
     if "yaw_inertia_kgm2" not in kwargs:
