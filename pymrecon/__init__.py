@@ -2,7 +2,8 @@
 
 The forward model: :func:`simulate` takes a :class:`Scenario` (or :func:`load_scenario`
 reads one) through the impulse-momentum impact and a Pymunk simulation of the motion to
-rest. Names are imported lazily, so ``pymrecon.core`` stays free of pymunk.
+rest; :func:`reconstruct` searches the pre-impact state that reproduces the measured rest
+positions. Names are imported lazily, so ``pymrecon.core`` stays free of pymunk.
 """
 
 from __future__ import annotations
@@ -28,6 +29,11 @@ _EXPORTS = {
     "SimulationSettings": "pymrecon.scenario",
     "VehicleState": "pymrecon.scenario",
     "Vehicle": "pymrecon.vehicle",
+    "Bound": "pymrecon.scenario",
+    "SearchSpace": "pymrecon.scenario",
+    "SearchSettings": "pymrecon.search.ga",
+    "reconstruct": "pymrecon.search.reconstruct",
+    "ReconstructionResult": "pymrecon.search.result",
 }
 
 __all__ = ["__version__", *_EXPORTS]

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -134,6 +135,163 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Progress:
+    """One line per generation on stderr: best, mean, evaluations, time and time left."""
+
+    def __init__(self, generations: int) -> None:
+        self.generations = generations
+
+    def __call__(self, entry: dict[str, Any]) -> None:
+        gen, elapsed = entry["gen"], entry["elapsed_s"]
+        left = elapsed / gen * (self.generations - gen) if gen else float("nan")
+        left_text = f", about {left:.0f} s left at most" if gen and gen < self.generations else ""
+        print(
+            f"gen {gen:>3}/{self.generations}  best {entry['best']:>10.1f} mm  "
+            f"mean {entry['mean']:>10.1f} mm  not physical {entry['infeasible']:>3}  "
+            f"{elapsed:6.1f} s{left_text}",
+            file=sys.stderr,
+            flush=True,
+        )
+
+
+def _prepare_out_dir(path: Path, force: bool) -> None:
+    if path.exists() and not path.is_dir():
+        raise InputError("--out", f"{path} exists and is not a directory")
+    if path.is_dir() and any(path.iterdir()) and not force:
+        raise InputError(
+            "--out", f"{path} is not empty: choose a new directory, or --force to overwrite"
+        )
+
+
+def _format_reconstruction(data: dict[str, Any]) -> str:
+    run = data["run"]
+    lines = [
+        f"Reconstruction of {data['scenario']}: seed {run['seed']}, {run['generations']} "
+        f"generations, {run['evaluations']} evaluations, stopped by {run['stop_reason']}, "
+        f"{data['execution']['wall_time_s']:.1f} s on {data['execution']['workers']} worker(s)",
+    ]
+    if "warning" in data:
+        lines.append(f"WARNING: {data['warning']}")
+    lines.append(_format_simulation(data["solution"]))
+    error = data.get("truth_error")
+    if error:
+        parts = []
+        for key in ("A", "B"):
+            for quantity, value in error.get(key, {}).items():
+                parts.append(f"{key}.{quantity} {value:+.3g}")
+        for quantity, value in error.items():
+            if quantity not in ("A", "B"):
+                parts.append(f"{quantity} {value:+.3g}")
+        lines.append("Error against the known truth: " + ", ".join(parts))
+    return "\n".join(lines)
+
+
+def _cmd_reconstruct(args: argparse.Namespace) -> int:
+    from pymrecon.io.scenario_file import load_scenario
+    from pymrecon.search.reconstruct import reconstruct, settings_from_scenario
+
+    out = Path(args.out)
+    _prepare_out_dir(out, args.force)
+    scenario = load_scenario(args.scenario)
+    settings = settings_from_scenario(
+        scenario,
+        seed=args.seed,
+        population=args.population,
+        generations=args.generations,
+        elite=args.elite,
+        crossover_fraction=args.crossover_fraction,
+        threshold_mm=args.threshold_mm,
+    )
+    if args.workers < 1:
+        raise InputError("--workers", f"must be at least 1, got {args.workers}")
+    progress = None if args.quiet else _Progress(settings.generations)
+    result = reconstruct(scenario, settings, workers=args.workers, progress=progress)
+    paths = result.write(out, figures=not args.no_figures)
+    data = result.to_dict()
+    print(json.dumps(data, indent=2) if args.json else _format_reconstruction(data))
+    if not args.json:
+        print("wrote " + ", ".join(str(p) for p in paths))
+    return 0
+
+
+def _parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise InputError("--size", f"must be WIDTHxHEIGHT in pixels, got {text!r}") from None
+    if w < 16 or h < 16 or w % 2 or h % 2:
+        raise InputError("--size", f"width and height must be even and at least 16, got {text!r}")
+    return w, h
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from pymrecon.io.results import SCENARIO_COPY
+    from pymrecon.io.scenario_file import load_scenario
+    from pymrecon.plot.report import render_motion
+    from pymrecon.plot.video import progress_bar
+    from pymrecon.search.genes import GeneSpace
+
+    source = Path(args.path)
+    size = _parse_size(args.size)
+    if args.fps <= 0:
+        raise InputError("--fps", f"must be > 0, got {args.fps}")
+    if args.speed <= 0:
+        raise InputError("--speed", f"must be > 0, got {args.speed}")
+    suffix = ".gif" if args.gif else ".mp4"
+    if source.is_dir():
+        result_path = source / "result.json"
+        if not result_path.is_file() or not (source / SCENARIO_COPY).is_file():
+            raise InputError(
+                "",
+                f"not a finished reconstruction (needs result.json and {SCENARIO_COPY})",
+                str(source),
+            )
+        scenario = load_scenario(source / SCENARIO_COPY)
+        try:
+            genes = json.loads(result_path.read_text(encoding="utf-8"))["genes"]
+            space = GeneSpace.from_scenario(scenario)
+            vector = [float(genes[name]["value"]) for name in space.names]
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+            raise InputError("genes", f"unreadable result: {exc}", str(result_path)) from None
+        pre, impact = space.decode(vector)
+        out = Path(args.out) if args.out else source / f"animation{suffix}"
+        title = f"{scenario.name or source.name}: reconstruction"
+    else:
+        scenario = load_scenario(source)
+        if scenario.pre_impact is None:
+            raise InputError(
+                "pre_impact", "the scenario has no pre-impact state to render", scenario.source
+            )
+        pre, impact = scenario.pre_impact, scenario.impact
+        out = Path(args.out) if args.out else Path(f"{source.stem}{suffix}")
+        title = f"{scenario.name or source.stem}: from [pre_impact]"
+    from pymrecon.crash import collide
+
+    crash = collide(scenario.vehicles, pre, impact)
+    if not crash.feasible:
+        raise InputError(
+            "pre_impact", f"the impact is not physical: {crash.reason}", scenario.source
+        )
+    frames = render_motion(
+        scenario,
+        pre,
+        impact,
+        out,
+        fps=args.fps,
+        speed=args.speed,
+        size=size,
+        dpi=args.dpi,
+        gif=args.gif,
+        title=title,
+        progress=None if args.quiet else progress_bar(),
+    )
+    print(
+        f"wrote {out} ({frames} frames, {size[0]}x{size[1]}, {args.fps:g} fps, "
+        f"{args.speed:g}x real time)"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="pymrecon",
@@ -162,6 +320,56 @@ def build_parser() -> argparse.ArgumentParser:
         "(or into a copy at FILE)",
     )
     sim.set_defaults(func=_cmd_simulate)
+
+    rec = sub.add_parser(
+        "reconstruct",
+        help="search the pre-impact state that reproduces the measured rest positions",
+        description="Genetic search (DEAP) over the scenario's [search.bounds] for the pre-impact "
+        "state whose simulated rest positions match [evidence]. Settings default to the "
+        "scenario's [search], else the paper's.",
+    )
+    rec.add_argument("scenario", help="scenario file (TOML)")
+    rec.add_argument("--out", required=True, metavar="DIR", help="directory for the results")
+    rec.add_argument("--seed", type=int, help="random seed (default: scenario, else 1)")
+    rec.add_argument("--population", type=int, help="individuals per generation (paper: 100)")
+    rec.add_argument("--generations", type=int, help="generation limit (paper: 20)")
+    rec.add_argument("--elite", type=int, help="individuals carried unchanged (paper: 5)")
+    rec.add_argument("--crossover-fraction", type=float, help="paper: 0.95")
+    rec.add_argument("--threshold-mm", type=float, help="stop below this fitness (paper: 100)")
+    rec.add_argument(
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="processes evaluating candidates (default: the number of cores); "
+        "the result does not depend on it",
+    )
+    rec.add_argument("--json", action="store_true", help="print result.json instead of a summary")
+    rec.add_argument("--quiet", action="store_true", help="no progress lines")
+    rec.add_argument("--force", action="store_true", help="write into a non-empty DIR")
+    rec.add_argument(
+        "--no-figures", action="store_true", help="skip convergence.png and rest_overlay.png"
+    )
+    rec.set_defaults(func=_cmd_reconstruct)
+
+    ren = sub.add_parser(
+        "render",
+        help="render the post-impact motion to MP4 (or GIF)",
+        description="Render a finished reconstruction (DIR) or a scenario's [pre_impact] "
+        "state: vehicle outlines with wheels, the measured rest positions ghosted, a time label.",
+    )
+    ren.add_argument("path", help="a reconstruction directory or a scenario file")
+    ren.add_argument(
+        "--out", metavar="FILE", help="default: DIR/animation.mp4 or SCENARIO-NAME.mp4"
+    )
+    ren.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
+    ren.add_argument("--speed", type=float, default=1.0, help="real-time factor (default 1)")
+    ren.add_argument("--size", default="1280x720", help="WIDTHxHEIGHT in pixels (default 1280x720)")
+    ren.add_argument(
+        "--dpi", type=int, default=100, help="dots per inch of the drawing (text size)"
+    )
+    ren.add_argument("--gif", action="store_true", help="write an animated GIF instead of MP4")
+    ren.add_argument("--quiet", action="store_true", help="no progress bar")
+    ren.set_defaults(func=_cmd_render)
     return parser
 
 

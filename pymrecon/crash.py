@@ -43,7 +43,11 @@ class VehicleCrash:
 
 @dataclass(frozen=True)
 class Crash:
-    """The impact of a pre-impact state: both vehicles before and after, and its status."""
+    """The impact of a pre-impact state: both vehicles before and after, and its status.
+
+    ``status`` is the authority on feasibility: it adds the geometry check to the
+    solution's own status.
+    """
 
     a: VehicleCrash
     b: VehicleCrash
@@ -51,6 +55,8 @@ class Crash:
     normal_angle_rad: float  #: global angle of the collision-frame x axis (A into B)
     solution: ImpactSolution
     status: ImpactStatus
+    restitution: float
+    impulse_ratio: float
 
     @property
     def feasible(self) -> bool:
@@ -124,7 +130,7 @@ def collide(vehicles: tuple[Vehicle, Vehicle], pre: PreImpact, impact: ImpactMod
         impact.impulse_ratio,
     )
     status = ImpactStatus(int(sol.status))
-    if status == ImpactStatus.OK and not (cm[0][0] < 0 < cm[1][0]):
+    if not (cm[0][0] < 0 < cm[1][0]):  # checked first: the frame itself is then meaningless
         status = ImpactStatus.GEOMETRY
     after = (sol.velocity_a, sol.velocity_b) if status == ImpactStatus.OK else tuple(vel)
     after_w = (
@@ -152,4 +158,6 @@ def collide(vehicles: tuple[Vehicle, Vehicle], pre: PreImpact, impact: ImpactMod
         normal_angle_rad=phi,
         solution=sol,
         status=status,
+        restitution=impact.restitution,
+        impulse_ratio=impact.impulse_ratio,
     )

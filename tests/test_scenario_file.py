@@ -144,7 +144,7 @@ def test_cli_unphysical_pre_impact_state_is_an_input_error(tmp_path):
     path.write_text(
         (SCENARIOS / "oblique_lateral.toml")
         .read_text()
-        .replace("impulse_ratio = 0.15", "impulse_ratio = -0.15")
+        .replace("impulse_ratio = 0.05 ", "impulse_ratio = -0.05 ")
     )
     proc = run_cli("simulate", path)
     assert proc.returncode == 2

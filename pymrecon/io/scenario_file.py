@@ -43,6 +43,7 @@ REQUIRED_VEHICLE_FIELDS = tuple(
     f.name for f in fields(Vehicle) if f.default is MISSING and f.name != "yaw_inertia_kgm2"
 )
 STATE_FIELDS = ("speed_kmh", "heading_deg", "sideslip_deg", "yaw_rate_degps")
+#: Search settings a scenario may give (the fields of pymrecon.search.ga.SearchSettings).
 SEARCH_SETTINGS = {
     "population": int,
     "generations": int,
@@ -51,7 +52,11 @@ SEARCH_SETTINGS = {
     "threshold_mm": float,
     "seed": int,
     "mutation_sigma": float,
+    "mutation_shrink": float,
     "mutation_probability": float,
+    "blend_alpha": float,
+    "tournament_size": int,
+    "hall_of_fame_size": int,
 }
 GLOBAL_GENES = ("collision_x_m", "collision_y_m", "restitution", "impulse_ratio")
 VEHICLE_GENES = ("speed_kmh", "heading_deg", "sideslip_deg", "yaw_rate_degps")

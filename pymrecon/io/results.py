@@ -1,0 +1,168 @@
+"""Export of a reconstruction: result.json, logbook.csv/.json and hall_of_fame.json."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import platform
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from pymrecon import __version__
+from pymrecon.io.atomic import write_bytes_atomic, write_text_atomic
+from pymrecon.io.export import forward_to_dict
+from pymrecon.scenario import VEHICLE_KEYS
+from pymrecon.search.genes import physical_values, unit_of
+from pymrecon.units import wrap_deg
+
+if TYPE_CHECKING:
+    from pymrecon.search.result import ReconstructionResult, Solution
+
+LOGBOOK_COLUMNS = ("gen", "nevals", "best", "mean", "std", "worst", "infeasible", "elapsed_s")
+#: Keys of result.json that change from run to run of the same seed (timings, machine).
+EXECUTION_KEY = "execution"
+#: The scenario file as the run read it, kept beside the results.
+SCENARIO_COPY = "scenario.toml"
+
+
+def _versions() -> dict[str, str]:
+    out = {"pymrecon": __version__, "python": platform.python_version()}
+    for name in ("numpy", "pymunk", "deap"):
+        try:
+            out[name] = version(name)
+        except PackageNotFoundError:
+            out[name] = "unknown"
+    return out
+
+
+def _difference(name: str, value: float, truth: float, perimeters: dict[str, float]) -> float:
+    diff = value - truth
+    if name.endswith("heading_deg") or name.endswith("sideslip_deg"):
+        return wrap_deg(diff)
+    if name.endswith(".part_m"):
+        p = perimeters[name.partition(".")[0]]
+        return (diff + 0.5 * p) % p - 0.5 * p
+    return diff
+
+
+def truth_error(result: ReconstructionResult) -> dict[str, Any] | None:
+    """Recovered minus true value of every searched quantity, where the truth is known."""
+    scenario = result.scenario
+    if scenario.pre_impact is None:
+        return None
+    truth = physical_values(scenario.pre_impact, scenario.impact)
+    out: dict[str, Any] = {key: {} for key in VEHICLE_KEYS}
+    for name in result.space.names:
+        diff = round(
+            _difference(name, result.best.values[name], truth[name], result.space.perimeters_m), 6
+        )
+        key, _, quantity = name.rpartition(".")
+        if key:
+            out[key][quantity] = diff
+        else:
+            out[quantity] = diff
+    return {k: v for k, v in out.items() if v != {}}
+
+
+def solution_summary(solution: Solution, space_names: tuple[str, ...]) -> dict[str, Any]:
+    """A hall-of-fame entry: fitness, genes and per-vehicle speeds and rest errors."""
+    entry: dict[str, Any] = {
+        "fitness_mm": round(solution.fitness_mm, 3),
+        "physical": solution.physical,
+        "genes": {name: round(solution.values[name], 6) for name in space_names},
+    }
+    return entry
+
+
+def result_to_dict(result: ReconstructionResult) -> dict[str, Any]:
+    """Everything result.json holds."""
+    from pymrecon.search.reconstruct import scenario_with_solution
+
+    best = result.best
+    scenario = scenario_with_solution(result.scenario, best)
+    solution = forward_to_dict(scenario, best.forward)
+    out: dict[str, Any] = {
+        "pymrecon_version": __version__,
+        "scenario": scenario.source or scenario.name,
+        "physical": best.physical,
+        "fitness_mm": round(best.fitness_mm, 3),
+        "rest_error_mm": {k: v.get("rest_error_mm") for k, v in solution["vehicles"].items()},
+        "solution": solution,
+        "genes": {
+            g.name: {
+                "value": round(best.values[g.name], 6),
+                "low": g.low,
+                "high": g.high,
+                "unit": unit_of(g.name),
+            }
+            for g in result.space.genes
+        },
+        "fixed": {name: value for name, value in sorted(result.space.fixed.items())},
+        "run": {
+            "seed": result.settings.seed,
+            "settings": {
+                name: getattr(result.settings, name) for name in type(result.settings).names()
+            },
+            "generations": result.generations,
+            "evaluations": result.evaluations,
+            "stop_reason": result.stop_reason,
+            "versions": _versions(),
+        },
+        EXECUTION_KEY: {"wall_time_s": round(result.wall_time_s, 3), "workers": result.workers},
+    }
+    if not best.physical:
+        out["warning"] = "no physical candidate was found: the best fitness is a penalty"
+    error = truth_error(result)
+    if error is not None:
+        out["truth_error"] = error
+    return out
+
+
+def logbook_csv(logbook: tuple[dict[str, Any], ...]) -> str:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=LOGBOOK_COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    for entry in logbook:
+        writer.writerow({k: entry[k] for k in LOGBOOK_COLUMNS})
+    return buf.getvalue()
+
+
+def read_logbook_csv(text: str) -> list[dict[str, float | int]]:
+    rows = []
+    for row in csv.DictReader(io.StringIO(text)):
+        rows.append(
+            {
+                k: (int(v) if k in ("gen", "nevals", "infeasible") else float(v))
+                for k, v in row.items()
+            }
+        )
+    return rows
+
+
+def write_results(result: ReconstructionResult, directory: str | Path) -> list[Path]:
+    """Write the result files, each atomically."""
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    data = result_to_dict(result)
+    logbook = [{k: entry[k] for k in LOGBOOK_COLUMNS} for entry in result.logbook]
+    hall = [
+        {"rank": i + 1, **solution_summary(s, result.space.names)}
+        for i, s in enumerate(result.hall_of_fame)
+    ]
+    files = {
+        "result.json": json.dumps(data, indent=2) + "\n",
+        "logbook.csv": logbook_csv(result.logbook),
+        "logbook.json": json.dumps(logbook, indent=2) + "\n",
+        "hall_of_fame.json": json.dumps(hall, indent=2) + "\n",
+    }
+    paths = []
+    for name, text in files.items():
+        write_text_atomic(d / name, text)
+        paths.append(d / name)
+    source = result.scenario.source
+    if source and Path(source).is_file():  # what `pymrecon render DIR` re-simulates from
+        write_bytes_atomic(d / SCENARIO_COPY, Path(source).read_bytes())
+        paths.append(d / SCENARIO_COPY)
+    return paths

@@ -1,0 +1,1 @@
+"""Figures and video (matplotlib on Figure objects, Agg: no display needed)."""

@@ -1,0 +1,212 @@
+"""Report figures: convergence of the search and the rest-position overlay (paper figures
+11 to 13, 15 and 16). Each function returns a matplotlib Figure and saves it if asked."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Polygon
+from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
+
+from pymrecon.forward import ForwardResult
+from pymrecon.io.atomic import write_bytes_atomic
+from pymrecon.plot.drawing import (
+    COLOURS,
+    LIGHT_COLOURS,
+    WHEEL_COLOUR,
+    body_polygon,
+    pose_from_evidence,
+    wheel_polygons,
+)
+from pymrecon.scenario import VEHICLE_KEYS, RestEvidence, Scenario
+
+
+def save_figure(fig: Figure, path: str | Path, dpi: int = 150) -> Path:
+    """PNG written atomically."""
+    import io
+
+    FigureCanvasAgg(fig)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    write_bytes_atomic(path, buf.getvalue())
+    return Path(path)
+
+
+def convergence_figure(
+    logbook: Sequence[dict[str, Any]], threshold_mm: float | None = None, title: str = ""
+) -> Figure:
+    """Best and mean fitness per generation on a log scale, with the stop threshold."""
+    fig = Figure(figsize=(7.0, 4.2))
+    ax = fig.add_subplot()
+    gens = [e["gen"] for e in logbook]
+    ax.semilogy(gens, [e["best"] for e in logbook], "o-", color=COLOURS[0], label="best")
+    ax.semilogy(
+        gens,
+        [e["mean"] for e in logbook],
+        "s--",
+        color=COLOURS[1],
+        ms=4,
+        label="mean of physical candidates",
+    )
+    if threshold_mm:
+        ax.axhline(
+            threshold_mm, color="0.3", lw=1, ls=":", label=f"stop threshold {threshold_mm:g} mm"
+        )
+    ax.set_xlabel("generation")
+    ax.set_ylabel("fitness (mm)")
+    ax.set_title(title or "Evaluation of the best and mean individual per generation")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    return fig
+
+
+def _add_vehicle(
+    ax: Any,
+    vertices: np.ndarray,
+    wheels: np.ndarray | None,
+    *,
+    face: str,
+    edge: str,
+    alpha: float,
+    ls: str = "-",
+    label: str | None = None,
+    gid: str | None = None,
+    zorder: float = 2,
+) -> Polygon:
+    patch = Polygon(
+        vertices,
+        closed=True,
+        facecolor=face,
+        edgecolor=edge,
+        alpha=alpha,
+        lw=1.5,
+        ls=ls,
+        label=label,
+        zorder=zorder,
+    )
+    if gid:
+        patch.set_gid(gid)
+    ax.add_patch(patch)
+    if wheels is not None:
+        for w in wheels:
+            ax.add_patch(
+                Polygon(
+                    w,
+                    closed=True,
+                    facecolor=WHEEL_COLOUR,
+                    edgecolor="none",
+                    alpha=min(1.0, alpha + 0.2),
+                    zorder=zorder + 0.1,
+                )
+            )
+    return patch
+
+
+def rest_overlay_figure(
+    scenario: Scenario,
+    forward: ForwardResult,
+    evidence: tuple[RestEvidence, RestEvidence] | None = None,
+    title: str = "",
+) -> Figure:
+    """The scene: impact configuration, CM paths, measured (light) and simulated rest outlines.
+
+    Simulated rest outlines carry the gid ``simulated_rest_A`` / ``simulated_rest_B``.
+    """
+    fig = Figure(figsize=(8.0, 6.5))
+    ax = fig.add_subplot()
+    evidence = evidence if evidence is not None else scenario.evidence
+    crash = forward.crash
+    place = crash.collision_place_m
+    for i, (key, vehicle, vc) in enumerate(
+        zip(VEHICLE_KEYS, scenario.vehicles, crash.vehicles(), strict=True)
+    ):
+        _add_vehicle(
+            ax,
+            body_polygon(vehicle, vc.position_m, vc.heading_rad),
+            None,
+            face="none",
+            edge=COLOURS[i],
+            alpha=0.9,
+            ls="--",
+            label=f"{key} at impact",
+            zorder=3,
+        )
+        if evidence is not None:
+            cm, heading = pose_from_evidence(vehicle, evidence[i])
+            _add_vehicle(
+                ax,
+                body_polygon(vehicle, cm, heading),
+                wheel_polygons(vehicle, cm, heading),
+                face=LIGHT_COLOURS[i],
+                edge=LIGHT_COLOURS[i],
+                alpha=0.55,
+                label=f"{key} measured rest",
+                gid=f"measured_rest_{key}",
+                zorder=1,
+            )
+            ax.plot(*np.array(evidence[i].points()).T, "x", color=COLOURS[i], ms=7, zorder=5)
+        if forward.motion is not None:
+            m = forward.motion
+            path = m.trajectory.position_m[:, i]
+            ax.plot(
+                path[:, 0],
+                path[:, 1],
+                "-",
+                color=COLOURS[i],
+                lw=1.2,
+                alpha=0.8,
+                zorder=4,
+                label=f"{key} CM path",
+            )
+            pos, heading = m.rest_position_m[i], float(m.rest_heading_rad[i])
+            _add_vehicle(
+                ax,
+                body_polygon(vehicle, pos, heading),
+                wheel_polygons(vehicle, pos, heading),
+                face=COLOURS[i],
+                edge=COLOURS[i],
+                alpha=0.35,
+                label=f"{key} simulated rest",
+                gid=f"simulated_rest_{key}",
+                zorder=2,
+            )
+    ax.plot(
+        place[0],
+        place[1],
+        marker="*",
+        color="k",
+        ms=12,
+        ls="none",
+        label="collision place",
+        zorder=6,
+    )
+    normal = np.array([math.cos(crash.normal_angle_rad), math.sin(crash.normal_angle_rad)])
+    ax.annotate(
+        "",
+        xy=place + 1.2 * normal,
+        xytext=place,
+        arrowprops={"arrowstyle": "->", "color": "k", "lw": 1.2},
+        zorder=6,
+    )
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.autoscale_view()
+    ax.margins(0.08)
+    ax.set_xlabel("X (m)")
+    ax.set_ylabel("Y (m)")
+    ax.grid(True, alpha=0.3)
+    ax.add_artist(
+        AnchoredSizeBar(
+            ax.transData, 5.0, "5 m", loc="lower right", frameon=False, size_vertical=0.08, pad=0.6
+        )
+    )
+    ax.set_title(title or "Impact configuration and rest positions: measured (light) and simulated")
+    ax.legend(loc="upper left", fontsize=8, ncol=2)
+    fig.tight_layout()
+    return fig

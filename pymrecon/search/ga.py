@@ -1,0 +1,228 @@
+"""The genetic algorithm (paper sections 3 and 4) on DEAP, with our own loop.
+
+Each generation keeps the ``elite`` best individuals unchanged; of the rest, a
+``crossover_fraction`` are children of bounded blend crossover and the others bounded
+Gaussian mutants whose spread shrinks linearly over the generations, all of
+tournament-selected parents (the scheme of the paper's MATLAB toolbox). The search stops
+when the best fitness falls below ``threshold_mm`` or after ``generations`` generations.
+One seeded ``random.Random`` drives every random choice, and candidates are evaluated
+through a map that preserves order, so the same seed gives the same run whatever
+evaluates the candidates.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+import numpy as np
+from deap import base, creator, tools
+
+from pymrecon.errors import InputError
+from pymrecon.search.genes import GeneSpace
+from pymrecon.search.operators import (
+    crossover_blend_bounded,
+    initial_value,
+    mutate_gaussian_bounded,
+)
+
+# DEAP classes at module level, so worker processes can unpickle individuals.
+if not hasattr(creator, "PymreconFitness"):
+    creator.create("PymreconFitness", base.Fitness, weights=(-1.0,))
+if not hasattr(creator, "PymreconIndividual"):
+    creator.create("PymreconIndividual", list, fitness=creator.PymreconFitness)
+
+Individual = creator.PymreconIndividual
+#: Maps a list of gene vectors to their fitness values (mm), in order.
+EvaluateMany = Callable[[list[list[float]]], list[float]]
+
+
+@dataclass(frozen=True)
+class SearchSettings:
+    """Settings of the search; the defaults are the paper's where it gives them."""
+
+    population: int = 100
+    generations: int = 20
+    elite: int = 5
+    crossover_fraction: float = 0.95
+    threshold_mm: float = 100.0
+    seed: int = 1
+    mutation_sigma: float = 0.1  #: standard deviation as a fraction of each gene's range
+    mutation_shrink: float = 0.9  #: sigma falls linearly to (1 - shrink) x by the last generation
+    mutation_probability: float = 0.3  #: chance that a gene of a mutant changes
+    blend_alpha: float = 0.25  #: BLX-alpha extension; 0 is intermediate crossover
+    tournament_size: int = 3
+    hall_of_fame_size: int = 10
+
+    def __post_init__(self) -> None:
+        checks = [
+            ("population", self.population >= 2, "must be at least 2"),
+            ("generations", self.generations >= 0, "must be >= 0"),
+            ("elite", 0 <= self.elite < self.population, "must be >= 0 and below the population"),
+            ("crossover_fraction", 0 <= self.crossover_fraction <= 1, "must be between 0 and 1"),
+            ("threshold_mm", self.threshold_mm >= 0, "must be >= 0"),
+            ("mutation_sigma", self.mutation_sigma > 0, "must be > 0"),
+            ("mutation_shrink", 0 <= self.mutation_shrink < 1, "must be in [0, 1)"),
+            ("mutation_probability", 0 < self.mutation_probability <= 1, "must be in (0, 1]"),
+            ("blend_alpha", self.blend_alpha >= 0, "must be >= 0"),
+            ("tournament_size", self.tournament_size >= 1, "must be >= 1"),
+            ("hall_of_fame_size", self.hall_of_fame_size >= 1, "must be >= 1"),
+        ]
+        for name, ok, problem in checks:
+            value = getattr(self, name)
+            if isinstance(value, float) and not math.isfinite(value):
+                raise InputError(name, f"must be finite, got {value}")
+            if not ok:
+                raise InputError(name, f"{problem}, got {value!r}")
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+    def updated(self, **overrides: Any) -> SearchSettings:
+        return replace(self, **{k: v for k, v in overrides.items() if v is not None})
+
+
+@dataclass(frozen=True)
+class GAOutcome:
+    """What the loop produced: the logbook, the final population and the hall of fame."""
+
+    logbook: tools.Logbook
+    population: list[Any]
+    hall_of_fame: tools.HallOfFame
+    evaluations: int
+    generations: int
+    stop_reason: str
+
+
+def _stats_record(fitness: Sequence[float], penalty_mm: float) -> dict[str, float | int]:
+    """best/mean/std/worst over the physical candidates, and how many were not physical."""
+    values = np.asarray(fitness, dtype=float)
+    ok = values[values < penalty_mm]
+    if ok.size == 0:
+        ok = values
+    return {
+        "best": float(values.min()),
+        "mean": float(ok.mean()),
+        "std": float(ok.std()),
+        "worst": float(ok.max()),
+        "infeasible": int(np.sum(values >= penalty_mm)),
+    }
+
+
+def select_tournament(
+    population: Sequence[Any], k: int, size: int, rng: random.Random
+) -> list[Any]:
+    """k winners of tournaments of ``size`` drawn with replacement (ties: first drawn)."""
+    chosen = []
+    for _ in range(k):
+        aspirants = [population[rng.randrange(len(population))] for _ in range(size)]
+        chosen.append(min(aspirants, key=lambda ind: ind.fitness.values[0]))
+    return chosen
+
+
+def run_ga(
+    space: GeneSpace,
+    settings: SearchSettings,
+    evaluate_many: EvaluateMany,
+    *,
+    penalty_mm: float,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+) -> GAOutcome:
+    """Evolve a population over ``space``; ``evaluate_many`` scores gene vectors."""
+    rng = random.Random(settings.seed)
+    random.seed(settings.seed)  # DEAP's own helpers draw from these; keep them seeded too
+    np.random.seed(settings.seed % 2**32)
+    low, high = space.low.tolist(), space.high.tolist()
+
+    toolbox = base.Toolbox()
+    toolbox.register(
+        "mate", crossover_blend_bounded, low=low, high=high, alpha=settings.blend_alpha, rng=rng
+    )
+    toolbox.register(
+        "mutate",
+        mutate_gaussian_bounded,
+        low=low,
+        high=high,
+        sigma_fraction=settings.mutation_sigma,
+        probability=settings.mutation_probability,
+        rng=rng,
+    )
+    toolbox.register("select", select_tournament, size=settings.tournament_size, rng=rng)
+
+    widths = space.high - space.low
+    hof = tools.HallOfFame(
+        settings.hall_of_fame_size,
+        similar=lambda a, b: bool(np.all(np.abs(np.subtract(a, b)) <= 1e-6 * widths)),
+    )
+    logbook = tools.Logbook()
+    logbook.header = ["gen", "nevals", "best", "mean", "std", "worst", "infeasible", "elapsed_s"]
+    cache: dict[tuple[float, ...], float] = {}
+    evaluations = 0
+    start = time.perf_counter()
+
+    def evaluate(individuals: list[Any]) -> int:
+        nonlocal evaluations
+        todo = [ind for ind in individuals if not ind.fitness.valid]
+        fresh = list(dict.fromkeys(tuple(ind) for ind in todo if tuple(ind) not in cache))
+        if fresh:
+            for key, value in zip(fresh, evaluate_many([list(k) for k in fresh]), strict=True):
+                cache[key] = float(value)
+        for ind in todo:
+            ind.fitness.values = (cache[tuple(ind)],)
+        evaluations += len(fresh)
+        return len(fresh)
+
+    population = [
+        Individual(initial_value(g.low, g.high, g.likely, g.spread, rng) for g in space.genes)
+        for _ in range(settings.population)
+    ]
+    gen = 0
+    nevals = evaluate(population)
+
+    def record() -> dict[str, Any]:
+        hof.update(population)
+        entry = {"gen": gen, "nevals": nevals}
+        entry.update(_stats_record([ind.fitness.values[0] for ind in population], penalty_mm))
+        entry["elapsed_s"] = time.perf_counter() - start
+        logbook.record(**entry)
+        if progress is not None:
+            progress(entry)
+        return entry
+
+    entry = record()
+    stop_reason = "generation limit"
+    while True:
+        if entry["best"] < settings.threshold_mm:
+            stop_reason = "threshold"
+            break
+        if gen >= settings.generations:
+            break
+        gen += 1
+        elites = [toolbox.clone(ind) for ind in tools.selBest(population, settings.elite)]
+        n_rest = settings.population - settings.elite
+        n_cx = round(settings.crossover_fraction * n_rest)
+        n_mut = n_rest - n_cx
+        parents = toolbox.select(population, n_cx + n_cx % 2 + n_mut)
+        children: list[Any] = []
+        for i in range(0, n_cx, 2):
+            c1, c2 = toolbox.clone(parents[i]), toolbox.clone(parents[i + 1])
+            toolbox.mate(c1, c2)
+            del c1.fitness.values, c2.fitness.values
+            children += [c1, c2]
+        children = children[:n_cx]
+        shrink = 1.0 - settings.mutation_shrink * gen / max(settings.generations, 1)
+        for parent in parents[n_cx + n_cx % 2 :]:
+            mutant = toolbox.clone(parent)
+            toolbox.mutate(mutant, sigma_fraction=settings.mutation_sigma * shrink)
+            del mutant.fitness.values
+            children.append(mutant)
+        population = elites + children
+        nevals = evaluate(population)
+        entry = record()
+
+    return GAOutcome(logbook, population, hof, evaluations, gen, stop_reason)

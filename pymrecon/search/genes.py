@@ -1,0 +1,185 @@
+"""The search space: which quantities are genes, their bounds, and the one mapping from a
+gene vector to the physical pre-impact state (paper section 3).
+
+A candidate is anchored at the collision place through the collided parts, so every gene
+vector within the bounds describes two vehicles in contact. Quantities that the analyst
+does not search are fixed: bounds with low == high, or the defaults below.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pymrecon.errors import InputError
+from pymrecon.scenario import (
+    VEHICLE_KEYS,
+    Bound,
+    ImpactModel,
+    PreImpact,
+    Scenario,
+    VehicleState,
+)
+
+#: Genes every reconstruction needs bounds for (a fixed value is [v, v]).
+REQUIRED_GENES = (
+    "collision_x_m",
+    "collision_y_m",
+    *(f"{k}.{g}" for k in VEHICLE_KEYS for g in ("speed_kmh", "heading_deg", "part_m")),
+)
+#: Optional genes; when absent they are fixed at 0 (motion) or at the [impact] values.
+OPTIONAL_GENES = (
+    *(f"{k}.{g}" for k in VEHICLE_KEYS for g in ("sideslip_deg", "yaw_rate_degps")),
+    "restitution",
+    "impulse_ratio",
+)
+ALL_GENES = REQUIRED_GENES + OPTIONAL_GENES
+
+UNITS = {
+    "collision_x_m": "m",
+    "collision_y_m": "m",
+    "restitution": "",
+    "impulse_ratio": "",
+    "speed_kmh": "km/h",
+    "heading_deg": "deg",
+    "part_m": "m",
+    "sideslip_deg": "deg",
+    "yaw_rate_degps": "deg/s",
+}
+
+
+def unit_of(name: str) -> str:
+    return UNITS[name.rpartition(".")[2]]
+
+
+@dataclass(frozen=True)
+class Gene:
+    name: str
+    low: float
+    high: float
+    likely: float | None = None
+    spread: float | None = None
+
+    @property
+    def width(self) -> float:
+        return self.high - self.low
+
+
+@dataclass(frozen=True)
+class GeneSpace:
+    """Searched genes (in order) and the fixed values of every other quantity."""
+
+    genes: tuple[Gene, ...]
+    fixed: dict[str, float]
+    impact: ImpactModel
+    perimeters_m: dict[str, float]  #: outline perimeter of each vehicle, for part genes
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario) -> GeneSpace:
+        bounds: dict[str, Bound] = dict(scenario.search.bounds) if scenario.search else {}
+        where = scenario.source
+        for name in REQUIRED_GENES:
+            if name not in bounds:
+                raise InputError(
+                    f"search.bounds.{_toml_name(name)}",
+                    "is required for a reconstruction (give [low, high], or [v, v] to fix it)",
+                    where,
+                )
+        defaults = {
+            "restitution": scenario.impact.restitution,
+            "impulse_ratio": scenario.impact.impulse_ratio,
+        }
+        genes, fixed = [], {}
+        for name in ALL_GENES:
+            if name in bounds and bounds[name].high > bounds[name].low:
+                b = bounds[name]
+                genes.append(Gene(name, b.low, b.high, b.likely, b.spread))
+            elif name in bounds:
+                fixed[name] = bounds[name].low
+            else:
+                fixed[name] = defaults.get(name, 0.0)
+        if not genes:
+            raise InputError("search.bounds", "every quantity is fixed: nothing to search", where)
+        perimeters = {
+            k: v.perimeter_m for k, v in zip(VEHICLE_KEYS, scenario.vehicles, strict=True)
+        }
+        return cls(tuple(genes), fixed, scenario.impact, perimeters)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(g.name for g in self.genes)
+
+    @property
+    def low(self) -> NDArray[np.float64]:
+        return np.array([g.low for g in self.genes])
+
+    @property
+    def high(self) -> NDArray[np.float64]:
+        return np.array([g.high for g in self.genes])
+
+    def __len__(self) -> int:
+        return len(self.genes)
+
+    def values(self, vector: NDArray[np.float64] | list[float]) -> dict[str, float]:
+        """Every quantity, searched or fixed, by name."""
+        out = dict(self.fixed)
+        out.update(zip(self.names, (float(v) for v in vector), strict=True))
+        return out
+
+    def decode(self, vector: NDArray[np.float64] | list[float]) -> tuple[PreImpact, ImpactModel]:
+        """The physical pre-impact state and impact coefficients of a gene vector."""
+        v = self.values(vector)
+        states = [
+            VehicleState(
+                speed_kmh=v[f"{k}.speed_kmh"],
+                heading_deg=v[f"{k}.heading_deg"],
+                part_m=v[f"{k}.part_m"],
+                sideslip_deg=v[f"{k}.sideslip_deg"],
+                yaw_rate_degps=v[f"{k}.yaw_rate_degps"],
+            )
+            for k in VEHICLE_KEYS
+        ]
+        pre = PreImpact((v["collision_x_m"], v["collision_y_m"]), states[0], states[1])
+        impact = replace(
+            self.impact, restitution=v["restitution"], impulse_ratio=v["impulse_ratio"]
+        )
+        return pre, impact
+
+    def encode(self, pre: PreImpact, impact: ImpactModel) -> NDArray[np.float64]:
+        """The gene vector of a physical state (the inverse of :meth:`decode`)."""
+        v = physical_values(pre, impact)
+        out = []
+        for gene in self.genes:
+            value = v[gene.name]
+            if gene.name.endswith(".part_m"):  # the same point, one perimeter on or back
+                p = self.perimeters_m[gene.name.partition(".")[0]]
+                value = min((value - p, value, value + p), key=lambda s: _outside(s, gene))
+            out.append(value)
+        return np.array(out)
+
+
+def physical_values(pre: PreImpact, impact: ImpactModel) -> dict[str, float]:
+    """Every gene quantity of a physical state, by gene name."""
+    out = {
+        "collision_x_m": float(pre.collision_place_m[0]),
+        "collision_y_m": float(pre.collision_place_m[1]),
+        "restitution": impact.restitution,
+        "impulse_ratio": impact.impulse_ratio,
+    }
+    for key, state in zip(VEHICLE_KEYS, pre.states(), strict=True):
+        for g in ("speed_kmh", "heading_deg", "part_m", "sideslip_deg", "yaw_rate_degps"):
+            out[f"{key}.{g}"] = float(getattr(state, g))
+    return out
+
+
+def _outside(value: float, gene: Gene) -> float:
+    return max(gene.low - value, value - gene.high, 0.0)
+
+
+def _toml_name(gene: str) -> str:
+    key, _, name = gene.rpartition(".")
+    if name == "part_m":
+        name = "collided_part"
+    return f"{key}.{name}" if key else name

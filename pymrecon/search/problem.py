@@ -1,0 +1,82 @@
+"""The reconstruction problem: a gene vector in, the paper's fitness (mm) out.
+
+A candidate whose impact is not physical gets a finite penalty that grows with how far it
+is from physical, so the search still ranks it (never NaN, never an exception). The
+problem is a small picklable object: any ``concurrent.futures`` executor can evaluate
+chunks of candidates with :meth:`ReconstructionProblem.evaluate_many`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from pymrecon.core.impact import ImpactStatus
+from pymrecon.crash import Crash
+from pymrecon.errors import InputError
+from pymrecon.forward import ForwardResult, run_forward
+from pymrecon.scenario import RestEvidence, Scenario
+from pymrecon.search.genes import GeneSpace
+
+#: Fitness of a non-physical candidate, mm (10 km: worse than any rest error in a scene),
+#: times (1 + its violation).
+PENALTY_MM = 1.0e7
+
+
+def infeasibility(crash: Crash) -> float:
+    """How far a non-physical impact is from physical (dimensionless, >= 0)."""
+    sol = crash.solution
+    lam = crash.impulse_ratio
+    lam0 = float(sol.critical_ratio)
+    if crash.status == ImpactStatus.NOT_CLOSING:
+        return -float(sol.closing_speed)
+    if crash.status == ImpactStatus.BEYOND_CRITICAL_RATIO:
+        return abs(lam) / abs(lam0) - 1.0
+    if crash.status == ImpactStatus.WRONG_SIGN:
+        return abs(lam / lam0) if lam0 != 0 else abs(lam)
+    if crash.status == ImpactStatus.GEOMETRY:
+        # how far the CMs are on the wrong side of the contact plane, m
+        n = (math.cos(crash.normal_angle_rad), math.sin(crash.normal_angle_rad))
+        xa = (crash.a.position_m - crash.collision_place_m) @ n
+        xb = (crash.b.position_m - crash.collision_place_m) @ n
+        return max(float(xa), 0.0) + max(-float(xb), 0.0)
+    return 1.0
+
+
+@dataclass(frozen=True)
+class ReconstructionProblem:
+    """Scenario, gene space and evidence: everything a worker needs to score candidates."""
+
+    scenario: Scenario
+    space: GeneSpace
+    evidence: tuple[RestEvidence, RestEvidence]
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario) -> ReconstructionProblem:
+        if scenario.evidence is None:
+            raise InputError(
+                "evidence", "a reconstruction needs the measured rest positions", scenario.source
+            )
+        return cls(scenario, GeneSpace.from_scenario(scenario), scenario.evidence)
+
+    def forward(self, vector: Sequence[float]) -> ForwardResult:
+        pre, impact = self.space.decode(vector)
+        s = self.scenario
+        return run_forward(s.vehicles, pre, impact, s.scene, s.simulation)
+
+    def score(self, result: ForwardResult) -> float:
+        if not result.feasible:
+            return PENALTY_MM * (1.0 + infeasibility(result.crash))
+        fitness = result.fitness_mm(self.evidence)
+        if result.motion is not None and result.motion.time_limit_reached:
+            return PENALTY_MM + fitness  # not at rest: its positions are not rest positions
+        return fitness
+
+    def evaluate(self, vector: Sequence[float]) -> float:
+        """Fitness of one candidate, mm."""
+        return self.score(self.forward(vector))
+
+    def evaluate_many(self, vectors: Sequence[Sequence[float]]) -> list[float]:
+        """Fitness of a chunk of candidates (the unit of work sent to an executor)."""
+        return [self.evaluate(v) for v in vectors]

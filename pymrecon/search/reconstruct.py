@@ -1,0 +1,101 @@
+"""``reconstruct(scenario)``: the search from rest positions back to the pre-impact state."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from concurrent.futures import Executor, ProcessPoolExecutor
+from contextlib import ExitStack
+from dataclasses import replace
+from typing import Any
+
+from pymrecon.errors import InputError
+from pymrecon.scenario import Scenario
+from pymrecon.search.ga import EvaluateMany, SearchSettings, run_ga
+from pymrecon.search.problem import PENALTY_MM, ReconstructionProblem
+from pymrecon.search.result import ReconstructionResult, Solution
+
+
+def settings_from_scenario(scenario: Scenario, **overrides: Any) -> SearchSettings:
+    """The scenario's [search] settings over the paper's defaults, then ``overrides``."""
+    given = dict(scenario.search.settings) if scenario.search else {}
+    try:
+        return SearchSettings(**given).updated(**overrides)
+    except InputError as exc:
+        field = exc.field if exc.field in overrides and overrides[exc.field] is not None else None
+        if field:
+            raise InputError(f"--{field.replace('_', '-')}", exc.problem) from None
+        raise exc.within("search", scenario.source) from None
+
+
+def chunked_evaluator(
+    problem: ReconstructionProblem, executor: Executor, chunks: int
+) -> EvaluateMany:
+    """Score candidates in ``chunks`` ordered chunks on any concurrent.futures executor."""
+
+    def evaluate_many(vectors: list[list[float]]) -> list[float]:
+        n = max(1, min(chunks, len(vectors)))
+        bounds = [round(i * len(vectors) / n) for i in range(n + 1)]
+        parts = [vectors[bounds[i] : bounds[i + 1]] for i in range(n)]
+        return [f for part in executor.map(problem.evaluate_many, parts) for f in part]
+
+    return evaluate_many
+
+
+def reconstruct(
+    scenario: Scenario,
+    settings: SearchSettings | None = None,
+    *,
+    workers: int = 1,
+    executor: Executor | None = None,
+    progress: Callable[[dict[str, Any]], None] | None = None,
+) -> ReconstructionResult:
+    """Search the pre-impact state whose simulated rest positions match the evidence.
+
+    ``workers`` > 1 evaluates candidates in that many processes; or pass any
+    ``concurrent.futures`` executor. The result does not depend on either.
+    """
+    problem = ReconstructionProblem.from_scenario(scenario)
+    settings = settings or settings_from_scenario(scenario)
+    start = time.perf_counter()
+    with ExitStack() as stack:
+        if executor is None and workers > 1:
+            executor = stack.enter_context(ProcessPoolExecutor(max_workers=workers))
+        if executor is not None:
+            evaluate_many = chunked_evaluator(problem, executor, 4 * max(workers, 1))
+        else:
+            evaluate_many = problem.evaluate_many
+        outcome = run_ga(
+            problem.space, settings, evaluate_many, penalty_mm=PENALTY_MM, progress=progress
+        )
+    solutions = tuple(_solution(problem, list(ind)) for ind in outcome.hall_of_fame)
+    return ReconstructionResult(
+        scenario=scenario,
+        space=problem.space,
+        settings=settings,
+        logbook=tuple(dict(entry) for entry in outcome.logbook),
+        best=solutions[0],
+        hall_of_fame=solutions,
+        evaluations=outcome.evaluations,
+        generations=outcome.generations,
+        stop_reason=outcome.stop_reason,
+        wall_time_s=time.perf_counter() - start,
+        workers=workers if executor is not None else 1,
+    )
+
+
+def _solution(problem: ReconstructionProblem, vector: list[float]) -> Solution:
+    forward = problem.forward(vector)
+    _, impact = problem.space.decode(vector)
+    return Solution(
+        vector=tuple(vector),
+        values=problem.space.values(vector),
+        impact=impact,
+        forward=forward,
+        fitness_mm=problem.score(forward),
+    )
+
+
+def scenario_with_solution(scenario: Scenario, solution: Solution) -> Scenario:
+    """The scenario with a solution's impact coefficients (for reporting it)."""
+    return replace(scenario, impact=solution.impact)
