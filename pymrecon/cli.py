@@ -143,6 +143,14 @@ class _Progress:
 
     def __call__(self, entry: dict[str, Any]) -> None:
         gen, elapsed = entry["gen"], entry["elapsed_s"]
+        if entry.get("phase") == "refine":
+            print(
+                f"refine {gen:>4}  best {entry['best']:>10.3f} mm  evals {entry['nevals']:>3}  "
+                f"{elapsed:6.1f} s",
+                file=sys.stderr,
+                flush=True,
+            )
+            return
         left = elapsed / gen * (self.generations - gen) if gen else float("nan")
         left_text = f", about {left:.0f} s left at most" if gen and gen < self.generations else ""
         print(
@@ -201,6 +209,7 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
         elite=args.elite,
         crossover_fraction=args.crossover_fraction,
         threshold_mm=args.threshold_mm,
+        refine_evaluations=0 if args.no_refine else args.refine_evaluations,
     )
     if args.workers < 1:
         raise InputError("--workers", f"must be at least 1, got {args.workers}")
@@ -336,6 +345,14 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--elite", type=int, help="individuals carried unchanged (paper: 5)")
     rec.add_argument("--crossover-fraction", type=float, help="paper: 0.95")
     rec.add_argument("--threshold-mm", type=float, help="stop below this fitness (paper: 100)")
+    rec.add_argument(
+        "--refine-evaluations",
+        type=int,
+        help="CMA-ES refinement budget after the GA (default 3000)",
+    )
+    rec.add_argument(
+        "--no-refine", action="store_true", help="the GA alone, as in the paper (no refinement)"
+    )
     rec.add_argument(
         "--workers",
         type=int,

@@ -64,6 +64,14 @@ class ForwardResult:
         )
 
 
+def body_starts(vehicles: tuple[Vehicle, Vehicle], crash: Crash) -> list[BodyStart]:
+    """Each vehicle's post-impact state, where its motion to rest begins."""
+    return [
+        BodyStart(v, c.position_m, c.heading_rad, c.velocity_after_mps, c.yaw_rate_after_radps)
+        for v, c in zip(vehicles, crash.vehicles(), strict=True)
+    ]
+
+
 def run_forward(
     vehicles: tuple[Vehicle, Vehicle],
     pre: PreImpact,
@@ -75,12 +83,8 @@ def run_forward(
     crash = collide(vehicles, pre, impact)
     if not crash.feasible:
         return ForwardResult(pre, crash, None, None)
-    starts = [
-        BodyStart(v, c.position_m, c.heading_rad, c.velocity_after_mps, c.yaw_rate_after_radps)
-        for v, c in zip(vehicles, crash.vehicles(), strict=True)
-    ]
     motion = simulate_motion(
-        starts,
+        body_starts(vehicles, crash),
         scene,
         settings,
         contact_restitution=impact.restitution,

@@ -78,8 +78,12 @@ class MotionResult:
     secondary_contact_times_s: tuple[float, ...]  #: start of each later vehicle contact
 
 
-class _InitialContact:
-    """Ignores the crash contact of given body pairs until they first separate."""
+class InitialContact:
+    """Ignores the crash contact of given body pairs until they first separate.
+
+    Refusing the contact in ``begin`` makes Chipmunk ignore it until the shapes separate,
+    with no per-step callback (no pre_solve handler is registered, on purpose).
+    """
 
     def __init__(self, pairs: Sequence[tuple[int, int]], index_of: dict[pymunk.Shape, int]) -> None:
         self.pending = {frozenset(p) for p in pairs}
@@ -99,10 +103,6 @@ class _InitialContact:
             self.touched.add(key)
         else:
             self.secondary_times.append(self.time)
-
-    def pre_solve(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
-        if self._key(arbiter) in self.pending:
-            arbiter.process_collision = False
 
     def separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
         if not arbiter.is_removal:  # also called when the space is freed
@@ -142,12 +142,11 @@ def simulate_motion(
         shape.collision_type = VEHICLE_COLLISION_TYPE
         space.add(body, shape)
         index_of[shape] = i
-    contact = _InitialContact(crash_pairs, index_of)
+    contact = InitialContact(crash_pairs, index_of)
     space.on_collision(
         VEHICLE_COLLISION_TYPE,
         VEHICLE_COLLISION_TYPE,
         begin=contact.begin,
-        pre_solve=contact.pre_solve,
         separate=contact.separate,
     )
 
@@ -156,17 +155,9 @@ def simulate_motion(
     wheels = np.stack([v.wheels_local() for v in vehicles])
     wheel_friction = scene.mu * mass * scene.g_mps2 / 4.0
     cap_mass = tyres.wheel_cap_mass(mass, [v.yaw_inertia_kgm2 for v in vehicles], wheels)
-    aero = np.array([_aero(s, scene) for s in starts])
+    aero = np.array([aero_of(s, scene) for s in starts])
     speed_threshold = np.full(n, scene.mu * scene.g_mps2 * dt)
-    yaw_threshold = np.array(
-        [
-            tyres.spin_deceleration(
-                scene.mu, scene.g_mps2, v.wheels_local(), v.radius_of_gyration_m
-            )
-            * dt
-            for v in vehicles
-        ]
-    )
+    yaw_threshold = np.array([yaw_rest_threshold(v, scene, dt) for v in vehicles])
 
     read, write = batch.Buffer(), batch.Buffer()
     out = np.zeros((n, 6))
@@ -221,7 +212,17 @@ def simulate_motion(
     )
 
 
-def _aero(start: BodyStart, scene: Scene) -> tuple[float, float, float]:
+def yaw_rest_threshold(vehicle: Vehicle, scene: Scene, dt: float) -> float:
+    """Yaw rate (rad/s) below which friction would stop the spin within one step."""
+    return (
+        tyres.spin_deceleration(
+            scene.mu, scene.g_mps2, vehicle.wheels_local(), vehicle.radius_of_gyration_m
+        )
+        * dt
+    )
+
+
+def aero_of(start: BodyStart, scene: Scene) -> tuple[float, float, float]:
     """The paper's linear aero damping about the body-frame speeds just after impact."""
     v = start.vehicle
     c, s = math.cos(start.heading_rad), math.sin(start.heading_rad)

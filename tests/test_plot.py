@@ -148,6 +148,7 @@ def test_cli_reconstruct_writes_figures_and_render_dir_makes_a_video(tmp_path):
         "--workers",
         "1",
         "--quiet",
+        "--no-refine",
     )
     assert proc.returncode == 0, proc.stderr
     for name in ("convergence.png", "rest_overlay.png", "scenario.toml"):

@@ -150,7 +150,9 @@ def easy_case():
 
 def test_small_search_recovers_the_known_speeds_of_an_easy_case():
     scenario = easy_case()
-    settings = SearchSettings(population=20, generations=12, elite=2, threshold_mm=20.0, seed=3)
+    settings = SearchSettings(
+        population=20, generations=12, elite=2, threshold_mm=20.0, seed=3, refine_evaluations=0
+    )
     result = reconstruct(scenario, settings)
     error = result.truth_error()
     assert result.best.fitness_mm < 100.0
@@ -169,7 +171,7 @@ def _comparable(result):
 
 def test_same_seed_same_result_whatever_the_worker_count(tmp_path):
     scenario = lateral()
-    settings = SearchSettings(population=10, generations=2, elite=2, seed=7)
+    settings = SearchSettings(population=10, generations=2, elite=2, seed=7, refine_evaluations=60)
     one = reconstruct(scenario, settings, workers=1)
     two = reconstruct(scenario, settings, workers=2)
     again = reconstruct(scenario, settings, workers=1)
@@ -179,7 +181,8 @@ def test_same_seed_same_result_whatever_the_worker_count(tmp_path):
 
 
 def test_logbook_and_results_export_round_trip(tmp_path):
-    result = reconstruct(lateral(), SearchSettings(population=8, generations=2, elite=1, seed=2))
+    settings = SearchSettings(population=8, generations=2, elite=1, seed=2, refine_evaluations=40)
+    result = reconstruct(lateral(), settings)
     paths = result.write(tmp_path, figures=False)
     assert sorted(p.name for p in paths) == [
         "hall_of_fame.json",
@@ -194,7 +197,10 @@ def test_logbook_and_results_export_round_trip(tmp_path):
     from_csv = read_logbook_csv((tmp_path / "logbook.csv").read_text())
     from_json = json.loads((tmp_path / "logbook.json").read_text())
     assert from_csv == from_json == [dict(e) for e in result.logbook]
-    assert [e["gen"] for e in from_csv] == list(range(result.generations + 1))
+    assert [e["gen"] for e in from_csv] == list(range(len(from_csv)))
+    phases = [e["phase"] for e in from_csv]
+    assert phases[: result.generations + 1] == ["ga"] * (result.generations + 1)
+    assert set(phases[result.generations + 1 :]) == {"refine"}
     assert sum(e["nevals"] for e in from_csv) == result.evaluations
     data = json.loads((tmp_path / "result.json").read_text())
     assert data["fitness_mm"] == pytest.approx(result.best.fitness_mm, abs=1e-3)
@@ -234,9 +240,12 @@ def test_cli_reconstruct_writes_results_and_refuses_a_used_directory(tmp_path):
         "1",
         "--seed",
         "4",
+        "--refine-evaluations",
+        "40",
     ]
     proc = run_cli(*args)
     assert proc.returncode == 0, proc.stderr
+    assert "refine " in proc.stderr and "evaluations" in proc.stdout
     assert "gen   1/1" in proc.stderr and "Error against the known truth" in proc.stdout
     data = json.loads((out / "result.json").read_text())
     assert data["run"]["seed"] == 4 and data["run"]["settings"]["population"] == 8
@@ -268,5 +277,7 @@ def test_scenario_script_builds_a_case_whose_truth_reproduces_its_evidence():
     truth = problem.space.encode(scenario.pre_impact, scenario.impact)
     assert np.all(problem.space.low <= truth) and np.all(truth <= problem.space.high)
     assert problem.evaluate(truth) < 1e-6
-    result = reconstruct(scenario, SearchSettings(population=6, generations=1, elite=1))
+    result = reconstruct(
+        scenario, SearchSettings(population=6, generations=1, elite=1, refine_evaluations=0)
+    )
     assert result.evaluations <= 6 + 5 and result.best.fitness_mm < PENALTY_MM

@@ -20,7 +20,17 @@ from pymrecon.units import wrap_deg
 if TYPE_CHECKING:
     from pymrecon.search.result import ReconstructionResult, Solution
 
-LOGBOOK_COLUMNS = ("gen", "nevals", "best", "mean", "std", "worst", "infeasible", "elapsed_s")
+LOGBOOK_COLUMNS = (
+    "gen",
+    "nevals",
+    "best",
+    "mean",
+    "std",
+    "worst",
+    "infeasible",
+    "elapsed_s",
+    "phase",
+)
 #: Keys of result.json that change from run to run of the same seed (timings, machine).
 EXECUTION_KEY = "execution"
 #: The scenario file as the run read it, kept beside the results.
@@ -129,15 +139,12 @@ def logbook_csv(logbook: tuple[dict[str, Any], ...]) -> str:
     return buf.getvalue()
 
 
-def read_logbook_csv(text: str) -> list[dict[str, float | int]]:
+def read_logbook_csv(text: str) -> list[dict[str, float | int | str]]:
+    """The rows of logbook.csv with their types: int counts, float fitness, str phase."""
+    kinds: dict[str, type] = {"gen": int, "nevals": int, "infeasible": int, "phase": str}
     rows = []
     for row in csv.DictReader(io.StringIO(text)):
-        rows.append(
-            {
-                k: (int(v) if k in ("gen", "nevals", "infeasible") else float(v))
-                for k, v in row.items()
-            }
-        )
+        rows.append({k: kinds.get(k, float)(v) for k, v in row.items()})
     return rows
 
 

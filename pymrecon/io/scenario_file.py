@@ -56,7 +56,11 @@ SEARCH_SETTINGS = {
     "mutation_probability": float,
     "blend_alpha": float,
     "tournament_size": int,
+    "child_mutation": float,
     "hall_of_fame_size": int,
+    "refine_evaluations": int,
+    "refine_target_mm": float,
+    "refine_sigma": float,
 }
 GLOBAL_GENES = ("collision_x_m", "collision_y_m", "restitution", "impulse_ratio")
 VEHICLE_GENES = ("speed_kmh", "heading_deg", "sideslip_deg", "yaw_rate_degps")

@@ -45,6 +45,11 @@ def convergence_figure(
     fig = Figure(figsize=(7.0, 4.2))
     ax = fig.add_subplot()
     gens = [e["gen"] for e in logbook]
+    refine = [e["gen"] for e in logbook if e.get("phase") == "refine"]
+    if refine:
+        ax.axvspan(
+            refine[0] - 0.5, refine[-1] + 0.5, color="0.9", zorder=0, label="CMA-ES refinement"
+        )
     ax.semilogy(gens, [e["best"] for e in logbook], "o-", color=COLOURS[0], label="best")
     ax.semilogy(
         gens,
@@ -58,7 +63,7 @@ def convergence_figure(
         ax.axhline(
             threshold_mm, color="0.3", lw=1, ls=":", label=f"stop threshold {threshold_mm:g} mm"
         )
-    ax.set_xlabel("generation")
+    ax.set_xlabel("generation (GA, then refinement iterations)" if refine else "generation")
     ax.set_ylabel("fitness (mm)")
     ax.set_title(title or "Evaluation of the best and mean individual per generation")
     ax.grid(True, which="both", alpha=0.3)

@@ -55,8 +55,12 @@ class SearchSettings:
     mutation_shrink: float = 0.9  #: sigma falls linearly to (1 - shrink) x by the last generation
     mutation_probability: float = 0.3  #: chance that a gene of a mutant changes
     blend_alpha: float = 0.25  #: BLX-alpha extension; 0 is intermediate crossover
-    tournament_size: int = 3
+    child_mutation: float = 0.5  #: chance that a crossover child is also mutated
+    tournament_size: int = 3  #: 0 selects by stochastic universal sampling on rank instead
     hall_of_fame_size: int = 10
+    refine_evaluations: int = 3000  #: CMA-ES budget after the GA; 0 switches refinement off
+    refine_target_mm: float = 0.1  #: refinement stops below this fitness
+    refine_sigma: float = 0.02  #: initial CMA-ES step, as a fraction of each gene's range
 
     def __post_init__(self) -> None:
         checks = [
@@ -69,8 +73,12 @@ class SearchSettings:
             ("mutation_shrink", 0 <= self.mutation_shrink < 1, "must be in [0, 1)"),
             ("mutation_probability", 0 < self.mutation_probability <= 1, "must be in (0, 1]"),
             ("blend_alpha", self.blend_alpha >= 0, "must be >= 0"),
-            ("tournament_size", self.tournament_size >= 1, "must be >= 1"),
+            ("tournament_size", self.tournament_size >= 0, "must be >= 0"),
+            ("child_mutation", 0 <= self.child_mutation <= 1, "must be between 0 and 1"),
             ("hall_of_fame_size", self.hall_of_fame_size >= 1, "must be >= 1"),
+            ("refine_evaluations", self.refine_evaluations >= 0, "must be >= 0"),
+            ("refine_target_mm", self.refine_target_mm >= 0, "must be >= 0"),
+            ("refine_sigma", 0 < self.refine_sigma <= 1, "must be in (0, 1]"),
         ]
         for name, ok, problem in checks:
             value = getattr(self, name)
@@ -92,6 +100,7 @@ class GAOutcome:
     """What the loop produced: the logbook, the final population and the hall of fame."""
 
     logbook: tools.Logbook
+    clock_start: float  #: perf_counter at the start, for elapsed times of later phases
     population: list[Any]
     hall_of_fame: tools.HallOfFame
     evaluations: int
@@ -99,7 +108,7 @@ class GAOutcome:
     stop_reason: str
 
 
-def _stats_record(fitness: Sequence[float], penalty_mm: float) -> dict[str, float | int]:
+def population_stats(fitness: Sequence[float], penalty_mm: float) -> dict[str, float | int]:
     """best/mean/std/worst over the physical candidates, and how many were not physical."""
     values = np.asarray(fitness, dtype=float)
     ok = values[values < penalty_mm]
@@ -122,6 +131,25 @@ def select_tournament(
     for _ in range(k):
         aspirants = [population[rng.randrange(len(population))] for _ in range(size)]
         chosen.append(min(aspirants, key=lambda ind: ind.fitness.values[0]))
+    return chosen
+
+
+def select_rank_sus(population: Sequence[Any], k: int, rng: random.Random) -> list[Any]:
+    """Stochastic universal sampling on rank-scaled fitness (MATLAB's default GA selection):
+    the individual of rank r (1 = best) expects a share proportional to 1 / sqrt(r)."""
+    ranked = sorted(population, key=lambda ind: ind.fitness.values[0])
+    weights = [1.0 / math.sqrt(r + 1) for r in range(len(ranked))]
+    total = sum(weights)
+    step = total / k
+    pointer = rng.uniform(0.0, step)
+    chosen, cumulative, i = [], weights[0], 0
+    for _ in range(k):
+        while cumulative < pointer:
+            i += 1
+            cumulative += weights[i]
+        chosen.append(ranked[i])
+        pointer += step
+    rng.shuffle(chosen)
     return chosen
 
 
@@ -152,7 +180,10 @@ def run_ga(
         probability=settings.mutation_probability,
         rng=rng,
     )
-    toolbox.register("select", select_tournament, size=settings.tournament_size, rng=rng)
+    if settings.tournament_size > 0:
+        toolbox.register("select", select_tournament, size=settings.tournament_size, rng=rng)
+    else:
+        toolbox.register("select", select_rank_sus, rng=rng)
 
     widths = space.high - space.low
     hof = tools.HallOfFame(
@@ -160,7 +191,17 @@ def run_ga(
         similar=lambda a, b: bool(np.all(np.abs(np.subtract(a, b)) <= 1e-6 * widths)),
     )
     logbook = tools.Logbook()
-    logbook.header = ["gen", "nevals", "best", "mean", "std", "worst", "infeasible", "elapsed_s"]
+    logbook.header = [
+        "gen",
+        "nevals",
+        "best",
+        "mean",
+        "std",
+        "worst",
+        "infeasible",
+        "elapsed_s",
+        "phase",
+    ]
     cache: dict[tuple[float, ...], float] = {}
     evaluations = 0
     start = time.perf_counter()
@@ -187,8 +228,9 @@ def run_ga(
     def record() -> dict[str, Any]:
         hof.update(population)
         entry = {"gen": gen, "nevals": nevals}
-        entry.update(_stats_record([ind.fitness.values[0] for ind in population], penalty_mm))
+        entry.update(population_stats([ind.fitness.values[0] for ind in population], penalty_mm))
         entry["elapsed_s"] = time.perf_counter() - start
+        entry["phase"] = "ga"
         logbook.record(**entry)
         if progress is not None:
             progress(entry)
@@ -210,12 +252,20 @@ def run_ga(
         parents = toolbox.select(population, n_cx + n_cx % 2 + n_mut)
         children: list[Any] = []
         for i in range(0, n_cx, 2):
-            c1, c2 = toolbox.clone(parents[i]), toolbox.clone(parents[i + 1])
+            mate = parents[i + 1]
+            for _ in range(5):  # a crossover of two equal parents only makes a clone
+                if list(mate) != list(parents[i]):
+                    break
+                mate = toolbox.select(population, 1)[0]
+            c1, c2 = toolbox.clone(parents[i]), toolbox.clone(mate)
             toolbox.mate(c1, c2)
             del c1.fitness.values, c2.fitness.values
             children += [c1, c2]
         children = children[:n_cx]
         shrink = 1.0 - settings.mutation_shrink * gen / max(settings.generations, 1)
+        for child in children:
+            if settings.child_mutation and rng.random() < settings.child_mutation:
+                toolbox.mutate(child, sigma_fraction=settings.mutation_sigma * shrink)
         for parent in parents[n_cx + n_cx % 2 :]:
             mutant = toolbox.clone(parent)
             toolbox.mutate(mutant, sigma_fraction=settings.mutation_sigma * shrink)
@@ -225,4 +275,4 @@ def run_ga(
         nevals = evaluate(population)
         entry = record()
 
-    return GAOutcome(logbook, population, hof, evaluations, gen, stop_reason)
+    return GAOutcome(logbook, start, population, hof, evaluations, gen, stop_reason)

@@ -12,10 +12,14 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
+from pymrecon.batch import simulate_many
+from pymrecon.core.frames import local_to_global
 from pymrecon.core.impact import ImpactStatus
-from pymrecon.crash import Crash
+from pymrecon.crash import Crash, collide
 from pymrecon.errors import InputError
-from pymrecon.forward import ForwardResult, run_forward
+from pymrecon.forward import ForwardResult, body_starts, run_forward
 from pymrecon.scenario import RestEvidence, Scenario
 from pymrecon.search.genes import GeneSpace
 
@@ -77,6 +81,40 @@ class ReconstructionProblem:
         """Fitness of one candidate, mm."""
         return self.score(self.forward(vector))
 
-    def evaluate_many(self, vectors: Sequence[Sequence[float]]) -> list[float]:
-        """Fitness of a chunk of candidates (the unit of work sent to an executor)."""
+    def evaluate_each(self, vectors: Sequence[Sequence[float]]) -> list[float]:
+        """Fitness of candidates one by one (the one-candidate path)."""
         return [self.evaluate(v) for v in vectors]
+
+    def evaluate_many(self, vectors: Sequence[Sequence[float]]) -> list[float]:
+        """Fitness of a chunk of candidates, their motions simulated together in one Pymunk
+        space (the unit of work sent to an executor); equal to :meth:`evaluate_each` to
+        rounding."""
+        s = self.scenario
+        crashes, impacts = [], []
+        for v in vectors:
+            pre, impact = self.space.decode(v)
+            crashes.append(collide(s.vehicles, pre, impact))
+            impacts.append(impact)
+        physical = [i for i, c in enumerate(crashes) if c.feasible]
+        rests = simulate_many(
+            [tuple(body_starts(s.vehicles, crashes[i])) for i in physical],  # type: ignore[misc]
+            s.scene,
+            s.simulation,
+            contact_restitution=[impacts[i].restitution for i in physical],
+            contact_friction=[impacts[i].secondary_friction for i in physical],
+        )
+        out = [PENALTY_MM * (1.0 + infeasibility(c)) for c in crashes]
+        measured = np.array([e.points() for e in self.evidence], dtype=float)
+        markers_local = [v.markers_local() for v in s.vehicles]
+        for i, rest in zip(physical, rests, strict=True):
+            markers = np.stack(
+                [
+                    local_to_global(
+                        markers_local[j], rest.rest_position_m[j], rest.rest_heading_rad[j]
+                    )
+                    for j in range(2)
+                ]
+            )
+            fitness = 1000.0 * float(np.sqrt(np.sum((markers - measured) ** 2)))
+            out[i] = PENALTY_MM + fitness if rest.time_limit_reached else fitness
+        return out

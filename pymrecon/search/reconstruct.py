@@ -13,6 +13,7 @@ from pymrecon.errors import InputError
 from pymrecon.scenario import Scenario
 from pymrecon.search.ga import EvaluateMany, SearchSettings, run_ga
 from pymrecon.search.problem import PENALTY_MM, ReconstructionProblem
+from pymrecon.search.refine import refine_cmaes
 from pymrecon.search.result import ReconstructionResult, Solution
 
 
@@ -50,7 +51,8 @@ def reconstruct(
     executor: Executor | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
 ) -> ReconstructionResult:
-    """Search the pre-impact state whose simulated rest positions match the evidence.
+    """Search the pre-impact state whose simulated rest positions match the evidence:
+    the GA, then (``settings.refine_evaluations`` > 0) a CMA-ES refinement of its best.
 
     ``workers`` > 1 evaluates candidates in that many processes; or pass any
     ``concurrent.futures`` executor. The result does not depend on either.
@@ -68,17 +70,46 @@ def reconstruct(
         outcome = run_ga(
             problem.space, settings, evaluate_many, penalty_mm=PENALTY_MM, progress=progress
         )
-    solutions = tuple(_solution(problem, list(ind)) for ind in outcome.hall_of_fame)
+        logbook = [dict(entry) for entry in outcome.logbook]
+        vectors = [list(ind) for ind in outcome.hall_of_fame]
+        evaluations, stop_reason = outcome.evaluations, outcome.stop_reason
+        best_fitness = outcome.hall_of_fame[0].fitness.values[0]
+        if settings.refine_evaluations > 0 and best_fitness >= settings.refine_target_mm:
+
+            def record(entry: dict[str, Any]) -> None:
+                logbook.append(entry)
+                if progress is not None:
+                    progress(entry)
+
+            refined = refine_cmaes(
+                problem.space,
+                vectors[0],
+                best_fitness,
+                evaluate_many,
+                max_evaluations=settings.refine_evaluations,
+                target_mm=settings.refine_target_mm,
+                sigma=settings.refine_sigma,
+                seed=settings.seed,
+                first_generation=outcome.generations + 1,
+                penalty_mm=PENALTY_MM,
+                record=record,
+                clock_start=outcome.clock_start,
+            )
+            evaluations += refined.evaluations
+            stop_reason = f"{stop_reason}, then refinement: {refined.stop_reason}"
+            if refined.best_fitness < best_fitness:
+                vectors = [refined.best_vector, *vectors[: settings.hall_of_fame_size - 1]]
+    solutions = tuple(_solution(problem, v) for v in vectors)
     return ReconstructionResult(
         scenario=scenario,
         space=problem.space,
         settings=settings,
-        logbook=tuple(dict(entry) for entry in outcome.logbook),
+        logbook=tuple(logbook),
         best=solutions[0],
         hall_of_fame=solutions,
-        evaluations=outcome.evaluations,
+        evaluations=evaluations,
         generations=outcome.generations,
-        stop_reason=outcome.stop_reason,
+        stop_reason=stop_reason,
         wall_time_s=time.perf_counter() - start,
         workers=workers if executor is not None else 1,
     )

@@ -1,0 +1,227 @@
+"""Many post-impact simulations in one Pymunk space (a whole generation at once).
+
+Each candidate's pair of vehicles is placed on its own cell of a grid far apart, and its
+shapes only collide with shapes of the same candidate (collision filters, and a contact
+callback that refuses any other pair), so candidates never touch each other. Every step
+reads all bodies with ``pymunk.batch``, computes all wheel forces with one numpy call
+(pymrecon.core.tyres) and writes them back. A candidate whose vehicles are both at rest
+leaves the space and the work. Results agree with :func:`pymrecon.simulation.simulate_motion`
+to rounding (tests/test_batch.py).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+import pymunk.batch as batch
+from numpy.typing import NDArray
+
+from pymrecon.core import tyres
+from pymrecon.scenario import Scene, SimulationSettings
+from pymrecon.simulation import (
+    COLLISION_SLOP_M,
+    VEHICLE_COLLISION_TYPE,
+    BodyStart,
+    InitialContact,
+    aero_of,
+    yaw_rest_threshold,
+)
+
+Vec = NDArray[np.float64]
+
+#: Distance between the cells of neighbouring candidates, m.
+CELL_SPACING_M = 2000.0
+
+_READ = (
+    batch.BodyFields.BODY_ID
+    | batch.BodyFields.POSITION
+    | batch.BodyFields.ANGLE
+    | batch.BodyFields.VELOCITY
+    | batch.BodyFields.ANGULAR_VELOCITY
+)
+_WRITE = (
+    batch.BodyFields.VELOCITY
+    | batch.BodyFields.ANGULAR_VELOCITY
+    | batch.BodyFields.FORCE
+    | batch.BodyFields.TORQUE
+)
+
+
+@dataclass(frozen=True)
+class BatchRest:
+    """Where one candidate's vehicles came to rest."""
+
+    rest_position_m: Vec  #: (2, 2)
+    rest_heading_rad: Vec  #: (2,)
+    end_time_s: float
+    time_limit_reached: bool
+
+
+class _CandidateContact(InitialContact):
+    """Crash contacts ignored until first separation; contacts across candidates refused."""
+
+    def begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        a, b = (self.index_of[s] for s in arbiter.shapes)
+        if a // 2 != b // 2:
+            arbiter.process_collision = False
+            return
+        super().begin(arbiter, space, data)
+
+
+def simulate_many(
+    candidates: Sequence[tuple[BodyStart, BodyStart]],
+    scene: Scene,
+    settings: SimulationSettings,
+    *,
+    contact_restitution: Sequence[float],
+    contact_friction: Sequence[float],
+) -> list[BatchRest]:
+    """Simulate each candidate's two vehicles from their post-impact states to rest."""
+    k = len(candidates)
+    if k == 0:
+        return []
+    dt = settings.dt_s
+    cols = math.ceil(math.sqrt(k))
+    offsets = np.array(
+        [[(c % cols) * CELL_SPACING_M, (c // cols) * CELL_SPACING_M] for c in range(k)]
+    )
+    space = pymunk.Space()
+    space.collision_slop = COLLISION_SLOP_M
+    index_of: dict[pymunk.Shape, int] = {}
+    bodies: list[tuple[pymunk.Body, pymunk.Shape]] = []
+    starts = [s for pair in candidates for s in pair]
+    for i, start in enumerate(starts):
+        c = i // 2
+        vehicle = start.vehicle
+        body = pymunk.Body(vehicle.mass_kg, vehicle.yaw_inertia_kgm2)
+        body.position = (
+            float(start.position_m[0] + offsets[c, 0]),
+            float(start.position_m[1] + offsets[c, 1]),
+        )
+        body.angle = float(start.heading_rad)
+        body.velocity = (float(start.velocity_mps[0]), float(start.velocity_mps[1]))
+        body.angular_velocity = float(start.yaw_rate_radps)
+        shape = pymunk.Poly(body, [tuple(p) for p in vehicle.outline_local().tolist()])
+        shape.elasticity = float(contact_restitution[c])
+        shape.friction = float(contact_friction[c])
+        shape.collision_type = VEHICLE_COLLISION_TYPE
+        bit = 1 << (c % 32)
+        shape.filter = pymunk.ShapeFilter(categories=bit, mask=bit)
+        space.add(body, shape)
+        index_of[shape] = i
+        bodies.append((body, shape))
+    contact = _CandidateContact([(2 * c, 2 * c + 1) for c in range(k)], index_of)
+    space.on_collision(
+        VEHICLE_COLLISION_TYPE,
+        VEHICLE_COLLISION_TYPE,
+        begin=contact.begin,
+        separate=contact.separate,
+    )
+
+    vehicles = [s.vehicle for s in starts]
+    mass = np.array([v.mass_kg for v in vehicles])
+    inertia = np.array([v.yaw_inertia_kgm2 for v in vehicles])
+    wheels = np.stack([v.wheels_local() for v in vehicles])
+    friction = scene.mu * mass * scene.g_mps2 / 4.0
+    cap_mass = tyres.wheel_cap_mass(mass, inertia, wheels)
+    aero = np.array([aero_of(s, scene) for s in starts])
+    speed_thr = np.full(len(starts), scene.mu * scene.g_mps2 * dt)
+    yaw_thr = np.array([yaw_rest_threshold(v, scene, dt) for v in vehicles])
+
+    id_to_index = {body.id: i for i, (body, _) in enumerate(bodies)}
+    rest_pos = np.zeros((len(starts), 2))
+    rest_heading = np.zeros(len(starts))
+    end_time = np.zeros(k)
+    limit_hit = np.zeros(k, dtype=bool)
+    max_steps = math.ceil(settings.time_limit_s / dt - 1e-9)
+
+    read, write = batch.Buffer(), batch.Buffer()
+    order = np.arange(len(starts))  # our body index of each row of the batch buffers
+    out = np.zeros((len(starts), 6))
+    reorder = True
+    step = 0
+    while True:
+        read.clear()
+        batch.get_space_bodies(space, _READ, read)
+        n = len(order)
+        if reorder:  # bodies left the space: Chipmunk reorders its body array
+            ids = np.frombuffer(read.int_buf(), dtype=np.uintp)
+            order = np.array([id_to_index[int(b)] for b in ids], dtype=np.intp)
+            n = len(order)
+            out = np.zeros((n, 6))
+            write.set_float_buf(out)
+            reorder = False
+        state = np.frombuffer(read.float_buf(), dtype=float).reshape(n, 6)
+        rest = tyres.at_rest(state[:, 3:5], state[:, 5], speed_thr[order], yaw_thr[order])
+        cand = order // 2
+        # a candidate is done when both its bodies rest (its two rows share the candidate id)
+        moving_cand = np.zeros(k, dtype=bool)
+        moving_cand[cand[~rest]] = True
+        present = np.zeros(k, dtype=bool)
+        present[cand] = True
+        done = present & ~moving_cand
+        last = step >= max_steps
+        if last:
+            done = present
+            limit_hit[present & moving_cand] = True
+        if done.any():
+            rows = np.flatnonzero(done[cand])
+            rest_pos[order[rows]] = state[rows, 0:2] - offsets[cand[rows]]
+            rest_heading[order[rows]] = state[rows, 2]
+            end_time[done] = step * dt
+            for r in rows:
+                body, shape = bodies[order[r]]
+                space.remove(body, shape)
+            reorder = True
+            if len(rows) == n:
+                break
+            keep = ~done[cand]
+            state, rest, order_k = state[keep], rest[keep], order[keep]
+        else:
+            order_k = order
+        force, torque = tyres.chassis_forces(
+            state[:, 2],
+            state[:, 3:5],
+            state[:, 5],
+            wheels[order_k],
+            friction[order_k],
+            cap_mass[order_k],
+            aero[order_k],
+            dt,
+        )
+        if reorder:
+            # write through the bodies' own properties this once (the buffer order changed)
+            for r, i in enumerate(order_k):
+                body = bodies[i][0]
+                if rest[r]:
+                    body.velocity = (0.0, 0.0)
+                    body.angular_velocity = 0.0
+                else:
+                    body.force = (float(force[r, 0]), float(force[r, 1]))
+                    body.torque = float(torque[r])
+        else:
+            out[:, 0:2] = state[:, 3:5]
+            out[:, 2] = state[:, 5]
+            out[:, 3:5] = force
+            out[:, 5] = torque
+            out[rest] = 0.0
+            batch.set_space_bodies(space, _WRITE, write)
+        contact.time = step * dt
+        space.step(dt)
+        if step == 0:
+            contact.after_first_step()
+        step += 1
+
+    return [
+        BatchRest(
+            rest_position_m=rest_pos[2 * c : 2 * c + 2].copy(),
+            rest_heading_rad=rest_heading[2 * c : 2 * c + 2].copy(),
+            end_time_s=float(end_time[c]),
+            time_limit_reached=bool(limit_hit[c]),
+        )
+        for c in range(k)
+    ]

@@ -1,0 +1,112 @@
+"""The batched path (a generation in one Pymunk space) agrees with the one-candidate path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pymrecon.batch import simulate_many
+from pymrecon.crash import collide
+from pymrecon.forward import body_starts
+from pymrecon.io.scenario_file import load_scenario
+from pymrecon.search.ga import SearchSettings
+from pymrecon.search.problem import PENALTY_MM, ReconstructionProblem
+from pymrecon.search.reconstruct import reconstruct
+from pymrecon.simulation import simulate_motion
+
+from .conftest import SCENARIOS
+
+
+def random_candidates(name, n, seed, spread=None):
+    scenario = load_scenario(SCENARIOS / f"{name}.toml")
+    problem = ReconstructionProblem.from_scenario(scenario)
+    rng = np.random.default_rng(seed)
+    low, high = problem.space.low, problem.space.high
+    truth = problem.space.encode(scenario.pre_impact, scenario.impact)
+    vectors = []
+    for _ in range(n):
+        if spread is None:
+            v = low + rng.random(len(low)) * (high - low)
+        else:
+            v = np.clip(truth + rng.normal(0, spread, len(low)) * (high - low), low, high)
+        vectors.append(v.tolist())
+    return scenario, problem, vectors
+
+
+@pytest.mark.parametrize(
+    ("name", "spread"),
+    [("oblique_lateral", None), ("oblique_rear", 0.05), ("intersection_side", None)],
+)
+def test_batched_rest_positions_agree_with_the_one_candidate_path(name, spread):
+    scenario, problem, vectors = random_candidates(name, 40, seed=11, spread=spread)
+    pairs, singles, restitution, friction = [], [], [], []
+    for v in vectors:
+        pre, impact = problem.space.decode(v)
+        crash = collide(scenario.vehicles, pre, impact)
+        if not crash.feasible:
+            continue
+        starts = body_starts(scenario.vehicles, crash)
+        pairs.append(tuple(starts))
+        restitution.append(impact.restitution)
+        friction.append(impact.secondary_friction)
+        singles.append(
+            simulate_motion(
+                starts,
+                scenario.scene,
+                scenario.simulation,
+                contact_restitution=impact.restitution,
+                contact_friction=impact.secondary_friction,
+            )
+        )
+    assert len(pairs) >= 10
+    many = simulate_many(
+        pairs,
+        scenario.scene,
+        scenario.simulation,
+        contact_restitution=restitution,
+        contact_friction=friction,
+    )
+    secondary = 0
+    for one, batch in zip(singles, many, strict=True):
+        np.testing.assert_allclose(batch.rest_position_m, one.rest_position_m, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(batch.rest_heading_rad, one.rest_heading_rad, rtol=0, atol=1e-6)
+        assert batch.time_limit_reached == one.time_limit_reached
+        # each candidate left the work when both its vehicles rested, not at the end of all
+        assert batch.end_time_s == pytest.approx(one.end_time_s)
+        secondary += bool(one.secondary_contact_times_s)
+    assert len({round(b.end_time_s, 3) for b in many}) > 1
+
+
+def test_batched_fitness_equals_one_by_one_and_ranks_infeasible_candidates():
+    _, problem, vectors = random_candidates("oblique_lateral", 60, seed=5)
+    each = problem.evaluate_each(vectors)
+    many = problem.evaluate_many(vectors)
+    np.testing.assert_allclose(many, each, rtol=1e-9, atol=1e-3)
+    assert any(f >= PENALTY_MM for f in many) and any(f < PENALTY_MM for f in many)
+
+
+def test_candidates_do_not_interact():
+    """The same candidate alone or among others, on any cell of the grid, rests alike."""
+    _, problem, vectors = random_candidates("oblique_rear", 12, seed=2, spread=0.05)
+    alone = [problem.evaluate_many([v])[0] for v in vectors]
+    together = problem.evaluate_many(vectors)
+    reversed_ = problem.evaluate_many(vectors[::-1])[::-1]
+    np.testing.assert_allclose(together, alone, rtol=1e-9, atol=1e-6)
+    np.testing.assert_allclose(reversed_, alone, rtol=1e-9, atol=1e-6)
+
+
+def test_refinement_drives_the_fitness_below_a_millimetre_on_a_paper_case():
+    scenario = load_scenario(SCENARIOS / "oblique_lateral.toml")
+    settings = SearchSettings(
+        population=40, generations=8, seed=1, refine_evaluations=2500, refine_target_mm=0.5
+    )
+    result = reconstruct(scenario, settings)
+    ga_best = min(e["best"] for e in result.logbook if e["phase"] == "ga")
+    assert result.best.fitness_mm < 1.0 < ga_best
+    assert result.evaluations <= 40 + 8 * 35 + 2500
+    refine_rows = [e for e in result.logbook if e["phase"] == "refine"]
+    assert refine_rows and refine_rows[-1]["best"] == pytest.approx(result.best.fitness_mm)
+    # the reported best is what the forward model gives for the reported genes
+    assert result.best.forward.fitness_mm(scenario.evidence) == pytest.approx(
+        result.best.fitness_mm
+    )
