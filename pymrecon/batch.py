@@ -140,76 +140,52 @@ def simulate_many(
     max_steps = math.ceil(settings.time_limit_s / dt - 1e-9)
 
     read, write = batch.Buffer(), batch.Buffer()
-    order = np.arange(len(starts))  # our body index of each row of the batch buffers
-    out = np.zeros((len(starts), 6))
     reorder = True
     step = 0
     while True:
         read.clear()
         batch.get_space_bodies(space, _READ, read)
-        n = len(order)
-        if reorder:  # bodies left the space: Chipmunk reorders its body array
+        if reorder:  # first step, or bodies left: Chipmunk reorders its body array
             ids = np.frombuffer(read.int_buf(), dtype=np.uintp)
             order = np.array([id_to_index[int(b)] for b in ids], dtype=np.intp)
             n = len(order)
+            cand = order // 2
+            present = np.zeros(k, dtype=bool)
+            present[cand] = True
+            rows = (wheels[order], friction[order], cap_mass[order], aero[order])
+            thresholds = (speed_thr[order], yaw_thr[order])
             out = np.zeros((n, 6))
             write.set_float_buf(out)
             reorder = False
         state = np.frombuffer(read.float_buf(), dtype=float).reshape(n, 6)
-        rest = tyres.at_rest(state[:, 3:5], state[:, 5], speed_thr[order], yaw_thr[order])
-        cand = order // 2
-        # a candidate is done when both its bodies rest (its two rows share the candidate id)
-        moving_cand = np.zeros(k, dtype=bool)
-        moving_cand[cand[~rest]] = True
-        present = np.zeros(k, dtype=bool)
-        present[cand] = True
-        done = present & ~moving_cand
-        last = step >= max_steps
-        if last:
-            done = present
-            limit_hit[present & moving_cand] = True
-        if done.any():
-            rows = np.flatnonzero(done[cand])
-            rest_pos[order[rows]] = state[rows, 0:2] - offsets[cand[rows]]
-            rest_heading[order[rows]] = state[rows, 2]
-            end_time[done] = step * dt
-            for r in rows:
-                body, shape = bodies[order[r]]
-                space.remove(body, shape)
-            reorder = True
-            if len(rows) == n:
-                break
-            keep = ~done[cand]
-            state, rest, order_k = state[keep], rest[keep], order[keep]
-        else:
-            order_k = order
+        rest = tyres.at_rest(state[:, 3:5], state[:, 5], *thresholds)
+        if step >= max_steps or rest.any():
+            moving = np.zeros(k, dtype=bool)
+            moving[cand[~rest]] = True
+            if step >= max_steps:
+                limit_hit[present & moving] = True
+                done = present
+            else:
+                done = present & ~moving
+            if done.any():  # both vehicles of these candidates rest: record, remove
+                finished = np.flatnonzero(done[cand])
+                rest_pos[order[finished]] = state[finished, 0:2] - offsets[cand[finished]]
+                rest_heading[order[finished]] = state[finished, 2]
+                end_time[done] = step * dt
+                for r in finished:
+                    space.remove(*bodies[order[r]])
+                if len(finished) == n:
+                    break
+                reorder = True
+                continue  # read the remaining bodies again, in their new order
         force, torque = tyres.chassis_forces(
-            state[:, 2],
-            state[:, 3:5],
-            state[:, 5],
-            wheels[order_k],
-            friction[order_k],
-            cap_mass[order_k],
-            aero[order_k],
-            dt,
+            state[:, 2], state[:, 3:5], state[:, 5], *rows[:3], rows[3], dt
         )
-        if reorder:
-            # write through the bodies' own properties this once (the buffer order changed)
-            for r, i in enumerate(order_k):
-                body = bodies[i][0]
-                if rest[r]:
-                    body.velocity = (0.0, 0.0)
-                    body.angular_velocity = 0.0
-                else:
-                    body.force = (float(force[r, 0]), float(force[r, 1]))
-                    body.torque = float(torque[r])
-        else:
-            out[:, 0:2] = state[:, 3:5]
-            out[:, 2] = state[:, 5]
-            out[:, 3:5] = force
-            out[:, 5] = torque
-            out[rest] = 0.0
-            batch.set_space_bodies(space, _WRITE, write)
+        out[:, 0:3] = state[:, 3:6]
+        out[:, 3:5] = force
+        out[:, 5] = torque
+        out[rest] = 0.0
+        batch.set_space_bodies(space, _WRITE, write)
         contact.time = step * dt
         space.step(dt)
         if step == 0:

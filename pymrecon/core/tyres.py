@@ -88,30 +88,27 @@ def chassis_forces(
     ``wheels_local`` (N, 4, 2) m, ``wheel_friction`` (N,) the sliding force of one wheel
     mu*m*g/4 (N), ``wheel_cap_mass`` (N, 4) from :func:`wheel_cap_mass` (kg), ``aero``
     (N, 3) b_Ax, b_Ay (N s/m), b_Az (N m s), ``dt`` the step (s).
-    """
-    c = np.cos(angle)
-    s = np.sin(angle)
-    lx = wheels_local[..., 0]
-    ly = wheels_local[..., 1]
-    rx = c[:, None] * lx - s[:, None] * ly  # wheel arms, global frame (N, 4)
-    ry = s[:, None] * lx + c[:, None] * ly
-    vx = velocity[:, 0:1] - yaw_rate[:, None] * ry  # contact-point velocities (N, 4)
-    vy = velocity[:, 1:2] + yaw_rate[:, None] * rx
-    speed = np.hypot(vx, vy)
-    cap = wheel_cap_mass * speed / dt
-    magnitude = np.minimum(wheel_friction[:, None], cap)
-    scale = np.divide(magnitude, speed, out=np.zeros_like(speed), where=speed > 0)
-    fx = -scale * vx
-    fy = -scale * vy
-    torque = np.sum(rx * fy - ry * fx, axis=1)
 
-    u = c * velocity[:, 0] + s * velocity[:, 1]  # body-frame speeds
-    v = -s * velocity[:, 0] + c * velocity[:, 1]
-    fu = -aero[:, 0] * u
-    fv = -aero[:, 1] * v
-    force = np.stack((fx.sum(axis=1) + c * fu - s * fv, fy.sum(axis=1) + s * fu + c * fv), axis=-1)
-    torque = torque - aero[:, 2] * yaw_rate
-    return force, torque
+    Planar vectors are handled as complex numbers x + iy (a rotation by theta is a product
+    with e^(i theta), omega x r is i omega r): the same arithmetic in fewer numpy calls.
+    """
+    turn = np.exp(1j * angle)  # (N,)
+    arm = (wheels_local[..., 0] + 1j * wheels_local[..., 1]) * turn[:, None]  # global (N, 4)
+    v = velocity[:, 0] + 1j * velocity[:, 1]
+    contact = v[:, None] + 1j * yaw_rate[:, None] * arm  # contact-point velocities (N, 4)
+    speed = np.abs(contact)
+    # Coulomb friction per unit contact speed, capped near rest at what stops the point
+    # within one step: min(F / |v|, m_cap / dt). (1e-300 keeps a resting wheel at 0 / 0.)
+    scale = np.minimum(wheel_friction[:, None] / (speed + 1e-300), wheel_cap_mass / dt)
+    wheel_force = -scale * contact
+    torque = np.sum((arm.conj() * wheel_force).imag, axis=1)
+    body_v = v * turn.conj()  # u + i v in the body frame
+    aero_force = -(aero[:, 0] * body_v.real + 1j * (aero[:, 1] * body_v.imag)) * turn
+    total = wheel_force.sum(axis=1) + aero_force
+    force = np.empty((len(angle), 2))
+    force[:, 0] = total.real
+    force[:, 1] = total.imag
+    return force, torque - aero[:, 2] * yaw_rate
 
 
 def at_rest(
