@@ -61,6 +61,7 @@ SEARCH_SETTINGS = {
     "refine_evaluations": int,
     "refine_target_mm": float,
     "refine_sigma": float,
+    "refine_population": int,
 }
 GLOBAL_GENES = ("collision_x_m", "collision_y_m", "restitution", "impulse_ratio")
 VEHICLE_GENES = ("speed_kmh", "heading_deg", "sideslip_deg", "yaw_rate_degps")

@@ -61,6 +61,7 @@ class SearchSettings:
     refine_evaluations: int = 3000  #: CMA-ES budget after the GA; 0 switches refinement off
     refine_target_mm: float = 0.1  #: refinement stops below this fitness
     refine_sigma: float = 0.02  #: initial CMA-ES step, as a fraction of each gene's range
+    refine_population: int = 40  #: CMA-ES samples per iteration (0: 2 x (4 + 3 ln n))
 
     def __post_init__(self) -> None:
         checks = [
@@ -79,6 +80,11 @@ class SearchSettings:
             ("refine_evaluations", self.refine_evaluations >= 0, "must be >= 0"),
             ("refine_target_mm", self.refine_target_mm >= 0, "must be >= 0"),
             ("refine_sigma", 0 < self.refine_sigma <= 1, "must be in (0, 1]"),
+            (
+                "refine_population",
+                self.refine_population in (0,) or self.refine_population >= 4,
+                "must be 0 (automatic) or at least 4",
+            ),
         ]
         for name, ok, problem in checks:
             value = getattr(self, name)

@@ -89,6 +89,7 @@ def reconstruct(
                 max_evaluations=settings.refine_evaluations,
                 target_mm=settings.refine_target_mm,
                 sigma=settings.refine_sigma,
+                population=settings.refine_population,
                 seed=settings.seed,
                 first_generation=outcome.generations + 1,
                 penalty_mm=PENALTY_MM,

@@ -40,18 +40,22 @@ def refine_cmaes(
     max_evaluations: int,
     target_mm: float,
     sigma: float,
+    population: int,
     seed: int,
     first_generation: int,
     penalty_mm: float,
     record: Callable[[dict[str, Any]], None],
     clock_start: float,
 ) -> RefineOutcome:
-    """Run CMA-ES from ``start`` until ``target_mm``, the budget, or a collapsed step size."""
+    """Run CMA-ES from ``start`` until ``target_mm``, the budget, or a collapsed step size.
+
+    ``population`` samples per iteration (0: twice CMA-ES's default 4 + 3 ln n).
+    """
     low, high = space.low, space.high
     width = np.where(high > low, high - low, 1.0)
     n = len(space)
     np.random.seed((seed * 7919 + 17) % 2**32)
-    lam = 2 * (4 + int(3 * math.log(n)))
+    lam = population or 2 * (4 + int(3 * math.log(n)))
     strategy = cma.Strategy(
         centroid=list((np.asarray(start) - low) / width), sigma=sigma, lambda_=lam
     )
