@@ -195,11 +195,19 @@ def _format_reconstruction(data: dict[str, Any]) -> str:
 
 
 def _cmd_reconstruct(args: argparse.Namespace) -> int:
+    import signal
+
+    from pymrecon.io.checkpoint import (
+        CHECKPOINT_NAME,
+        fingerprint,
+        read_checkpoint,
+        write_checkpoint,
+    )
     from pymrecon.io.scenario_file import load_scenario
     from pymrecon.search.reconstruct import reconstruct, settings_from_scenario
 
     out = Path(args.out)
-    _prepare_out_dir(out, args.force)
+    _prepare_out_dir(out, args.force or args.resume)
     scenario = load_scenario(args.scenario)
     settings = settings_from_scenario(
         scenario,
@@ -213,13 +221,58 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
     )
     if args.workers < 1:
         raise InputError("--workers", f"must be at least 1, got {args.workers}")
-    progress = None if args.quiet else _Progress(settings.generations)
-    result = reconstruct(scenario, settings, workers=args.workers, progress=progress)
+    from pymrecon.search.genes import GeneSpace, truth_outside_bounds
+
+    for line in truth_outside_bounds(scenario, GeneSpace.from_scenario(scenario)):
+        print(f"pymrecon: warning: {line}", file=sys.stderr)
+    key = fingerprint(scenario, settings)
+    checkpoint_path = out / CHECKPOINT_NAME
+    resume = read_checkpoint(checkpoint_path, key) if args.resume else None
+    out.mkdir(parents=True, exist_ok=True)
+
+    stop = {"asked": False}
+
+    def on_sigint(signum: int, frame: object) -> None:
+        if stop["asked"]:
+            raise KeyboardInterrupt
+        stop["asked"] = True
+        print(
+            "pymrecon: stopping after this generation (Ctrl-C again to abort now)",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    try:
+        result = reconstruct(
+            scenario,
+            settings,
+            workers=args.workers,
+            progress=None if args.quiet else _Progress(settings.generations),
+            on_checkpoint=lambda state: write_checkpoint(checkpoint_path, key, state),
+            resume=resume,
+            should_stop=lambda: stop["asked"],
+        )
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        if resume is None:
+            raise
+        raise InputError(
+            "--resume", f"corrupt checkpoint ({type(exc).__name__}: {exc})", str(checkpoint_path)
+        ) from None
+    finally:
+        signal.signal(signal.SIGINT, previous)
     paths = result.write(out, figures=not args.no_figures)
     data = result.to_dict()
     print(json.dumps(data, indent=2) if args.json else _format_reconstruction(data))
     if not args.json:
         print("wrote " + ", ".join(str(p) for p in paths))
+    if "interrupted" in result.stop_reason:
+        print(
+            f"pymrecon: interrupted; partial results in {out}. Resume with: pymrecon "
+            f"reconstruct {args.scenario} --out {out} --resume (and the same options)",
+            file=sys.stderr,
+        )
+        return 130
     return 0
 
 
@@ -364,6 +417,11 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--quiet", action="store_true", help="no progress lines")
     rec.add_argument("--force", action="store_true", help="write into a non-empty DIR")
     rec.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run whose checkpoint is in DIR (same scenario and options)",
+    )
+    rec.add_argument(
         "--no-figures", action="store_true", help="skip convergence.png and rest_overlay.png"
     )
     rec.set_defaults(func=_cmd_reconstruct)
@@ -395,11 +453,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "write_evidence", None) == "":
         args.write_evidence = args.scenario
+    import logging
+
+    logging.basicConfig(format="pymrecon: %(message)s", level=logging.WARNING)
     try:
         return int(args.func(args))
     except InputError as exc:
         print(f"pymrecon: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
+    except RuntimeError as exc:  # WorkerError: the checkpoint of the last generation is kept
+        where = (
+            f"; the last checkpoint is in {args.out}, continue with --resume"
+            if getattr(args, "out", None)
+            else ""
+        )
+        print(f"pymrecon: error: {exc}{where}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("pymrecon: interrupted", file=sys.stderr)
         return 130

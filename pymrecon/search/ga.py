@@ -140,6 +140,25 @@ def select_tournament(
     return chosen
 
 
+def _rows(individuals: Any) -> list[list[float]]:
+    """Individuals as JSON-ready rows: genes, then fitness."""
+    return [[*map(float, ind), float(ind.fitness.values[0])] for ind in individuals]
+
+
+def _individuals(rows: Sequence[Sequence[float]]) -> list[Any]:
+    out = []
+    for row in rows:
+        ind = Individual(float(v) for v in row[:-1])
+        ind.fitness.values = (float(row[-1]),)
+        out.append(ind)
+    return out
+
+
+def _rng_state(rng: random.Random) -> list[Any]:
+    version, internal, gauss = rng.getstate()
+    return [version, list(internal), gauss]
+
+
 def select_rank_sus(population: Sequence[Any], k: int, rng: random.Random) -> list[Any]:
     """Stochastic universal sampling on rank-scaled fitness (MATLAB's default GA selection):
     the individual of rank r (1 = best) expects a share proportional to 1 / sqrt(r)."""
@@ -166,8 +185,18 @@ def run_ga(
     *,
     penalty_mm: float,
     progress: Callable[[dict[str, Any]], None] | None = None,
+    on_generation: Callable[[dict[str, Any]], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+    resume: dict[str, Any] | None = None,
 ) -> GAOutcome:
-    """Evolve a population over ``space``; ``evaluate_many`` scores gene vectors."""
+    """Evolve a population over ``space``; ``evaluate_many`` scores gene vectors.
+
+    After every generation ``on_generation`` receives a JSON-ready snapshot of the whole
+    state (population, hall of fame, logbook, cache and the generator's state); ``resume``
+    takes such a snapshot and continues exactly as the uninterrupted run would.
+    ``should_stop`` is asked after every generation (Ctrl-C): the run then ends there with
+    stop reason "interrupted".
+    """
     rng = random.Random(settings.seed)
     random.seed(settings.seed)  # DEAP's own helpers draw from these; keep them seeded too
     np.random.seed(settings.seed % 2**32)
@@ -224,16 +253,9 @@ def run_ga(
         evaluations += len(fresh)
         return len(fresh)
 
-    population = [
-        Individual(initial_value(g.low, g.high, g.likely, g.spread, rng) for g in space.genes)
-        for _ in range(settings.population)
-    ]
-    gen = 0
-    nevals = evaluate(population)
-
-    def record() -> dict[str, Any]:
+    def record(entry_gen: int, entry_nevals: int) -> dict[str, Any]:
         hof.update(population)
-        entry = {"gen": gen, "nevals": nevals}
+        entry = {"gen": entry_gen, "nevals": entry_nevals}
         entry.update(population_stats([ind.fitness.values[0] for ind in population], penalty_mm))
         entry["elapsed_s"] = time.perf_counter() - start
         entry["phase"] = "ga"
@@ -242,9 +264,43 @@ def run_ga(
             progress(entry)
         return entry
 
-    entry = record()
+    def snapshot() -> dict[str, Any]:
+        return {
+            "gen": gen,
+            "population": _rows(population),
+            "hall_of_fame": _rows(hof),
+            "logbook": [dict(e) for e in logbook],
+            "rng": _rng_state(rng),
+            "cache": [[*key, value] for key, value in cache.items()],
+            "evaluations": evaluations,
+            "elapsed_s": time.perf_counter() - start,
+        }
+
+    if resume is None:
+        population = [
+            Individual(initial_value(g.low, g.high, g.likely, g.spread, rng) for g in space.genes)
+            for _ in range(settings.population)
+        ]
+        gen = 0
+        entry = record(gen, evaluate(population))
+    else:
+        gen = int(resume["gen"])
+        population = _individuals(resume["population"])
+        hof.update(_individuals(resume["hall_of_fame"]))
+        for row in resume["logbook"]:
+            logbook.record(**row)
+        rng.setstate((resume["rng"][0], tuple(resume["rng"][1]), resume["rng"][2]))
+        cache.update({tuple(row[:-1]): float(row[-1]) for row in resume["cache"]})
+        evaluations = int(resume["evaluations"])
+        start = time.perf_counter() - float(resume["elapsed_s"])
+        entry = dict(resume["logbook"][-1])
+    if on_generation is not None and resume is None:
+        on_generation(snapshot())
     stop_reason = "generation limit"
     while True:
+        if should_stop is not None and should_stop():
+            stop_reason = "interrupted"
+            break
         if entry["best"] < settings.threshold_mm:
             stop_reason = "threshold"
             break
@@ -278,7 +334,8 @@ def run_ga(
             del mutant.fitness.values
             children.append(mutant)
         population = elites + children
-        nevals = evaluate(population)
-        entry = record()
+        entry = record(gen, evaluate(population))
+        if on_generation is not None:
+            on_generation(snapshot())
 
     return GAOutcome(logbook, start, population, hof, evaluations, gen, stop_reason)

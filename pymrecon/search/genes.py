@@ -160,6 +160,21 @@ class GeneSpace:
         return np.array(out)
 
 
+def truth_outside_bounds(scenario: Scenario, space: GeneSpace) -> list[str]:
+    """One line per searched quantity whose known pre-impact value lies outside its bounds
+    (the search cannot find such a truth; worth a warning, not an error)."""
+    if scenario.pre_impact is None:
+        return []
+    truth = space.encode(scenario.pre_impact, scenario.impact)
+    where = f"{scenario.source}: " if scenario.source else ""
+    return [
+        f"{where}search.bounds.{_toml_name(g.name)}: the known pre-impact value {v:g} "
+        f"{unit_of(g.name)} lies outside [{g.low:g}, {g.high:g}]".replace("  lies", " lies")
+        for g, v in zip(space.genes, truth, strict=True)
+        if not g.low - 1e-9 <= v <= g.high + 1e-9
+    ]
+
+
 def physical_values(pre: PreImpact, impact: ImpactModel) -> dict[str, float]:
     """Every gene quantity of a physical state, by gene name."""
     out = {

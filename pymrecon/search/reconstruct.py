@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import logging
+import signal
 import time
 from collections.abc import Callable
 from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import ExitStack
 from dataclasses import replace
 from typing import Any
@@ -15,6 +18,8 @@ from pymrecon.search.ga import EvaluateMany, SearchSettings, run_ga
 from pymrecon.search.problem import PENALTY_MM, ReconstructionProblem
 from pymrecon.search.refine import refine_cmaes
 from pymrecon.search.result import ReconstructionResult, Solution
+
+log = logging.getLogger("pymrecon")
 
 
 def settings_from_scenario(scenario: Scenario, **overrides: Any) -> SearchSettings:
@@ -50,36 +55,89 @@ def reconstruct(
     workers: int = 1,
     executor: Executor | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
+    on_checkpoint: Callable[[dict[str, Any]], None] | None = None,
+    resume: dict[str, Any] | None = None,
+    should_stop: Callable[[], bool] | None = None,
 ) -> ReconstructionResult:
     """Search the pre-impact state whose simulated rest positions match the evidence:
     the GA, then (``settings.refine_evaluations`` > 0) a CMA-ES refinement of its best.
 
     ``workers`` > 1 evaluates candidates in that many processes; or pass any
     ``concurrent.futures`` executor. The result does not depend on either.
+    ``on_checkpoint`` receives a JSON-ready snapshot after every generation or refinement
+    iteration; ``resume`` continues from one, to the same result as an uninterrupted run.
+    ``should_stop`` (for Ctrl-C) ends the run after the current generation.
     """
     problem = ReconstructionProblem.from_scenario(scenario)
     settings = settings or settings_from_scenario(scenario)
     start = time.perf_counter()
     with ExitStack() as stack:
         if executor is None and workers > 1:
-            executor = stack.enter_context(ProcessPoolExecutor(max_workers=workers))
+            executor = stack.enter_context(WorkerPool(workers))
         if executor is not None:
             evaluate_many = chunked_evaluator(problem, executor, 4 * max(workers, 1))
         else:
             evaluate_many = problem.evaluate_many
-        outcome = run_ga(
-            problem.space, settings, evaluate_many, penalty_mm=PENALTY_MM, progress=progress
-        )
-        logbook = [dict(entry) for entry in outcome.logbook]
-        vectors = [list(ind) for ind in outcome.hall_of_fame]
-        evaluations, stop_reason = outcome.evaluations, outcome.stop_reason
-        best_fitness = outcome.hall_of_fame[0].fitness.values[0]
-        if settings.refine_evaluations > 0 and best_fitness >= settings.refine_target_mm:
+
+        if resume is not None and resume["phase"] == "refine":
+            ga = resume["ga"]
+        else:
+            outcome = run_ga(
+                problem.space,
+                settings,
+                evaluate_many,
+                penalty_mm=PENALTY_MM,
+                progress=progress,
+                should_stop=should_stop,
+                resume=resume["ga"] if resume else None,
+                on_generation=(lambda snap: on_checkpoint({"phase": "ga", "ga": snap}))
+                if on_checkpoint
+                else None,
+            )
+            ga = {
+                "hall_of_fame": [
+                    [*map(float, ind), ind.fitness.values[0]] for ind in outcome.hall_of_fame
+                ],
+                "logbook": [dict(entry) for entry in outcome.logbook],
+                "evaluations": outcome.evaluations,
+                "generations": outcome.generations,
+                "stop_reason": outcome.stop_reason,
+                "elapsed_s": time.perf_counter() - outcome.clock_start,
+            }
+        logbook = [
+            dict(e)
+            for e in (
+                resume["logbook"] if resume and resume["phase"] == "refine" else ga["logbook"]
+            )
+        ]
+        vectors = [row[:-1] for row in ga["hall_of_fame"]]
+        best_fitness = ga["hall_of_fame"][0][-1]
+        evaluations, stop_reason = ga["evaluations"], ga["stop_reason"]
+        if (
+            settings.refine_evaluations > 0
+            and best_fitness >= settings.refine_target_mm
+            and stop_reason != "interrupted"
+        ):
+            clock_start = time.perf_counter() - (
+                resume["elapsed_s"] if resume and resume["phase"] == "refine" else ga["elapsed_s"]
+            )
 
             def record(entry: dict[str, Any]) -> None:
                 logbook.append(entry)
                 if progress is not None:
                     progress(entry)
+
+            def checkpoint(snap: dict[str, Any]) -> None:
+                if on_checkpoint is not None:
+                    on_checkpoint(
+                        {
+                            "phase": "refine",
+                            "ga": ga,
+                            "logbook": logbook,
+                            "refine": snap,
+                            "elapsed_s": time.perf_counter() - clock_start,
+                        }
+                    )
 
             refined = refine_cmaes(
                 problem.space,
@@ -91,10 +149,13 @@ def reconstruct(
                 sigma=settings.refine_sigma,
                 population=settings.refine_population,
                 seed=settings.seed,
-                first_generation=outcome.generations + 1,
+                first_generation=ga["generations"] + 1,
                 penalty_mm=PENALTY_MM,
                 record=record,
-                clock_start=outcome.clock_start,
+                clock_start=clock_start,
+                on_iteration=checkpoint,
+                should_stop=should_stop,
+                resume=resume["refine"] if resume and resume["phase"] == "refine" else None,
             )
             evaluations += refined.evaluations
             stop_reason = f"{stop_reason}, then refinement: {refined.stop_reason}"
@@ -109,11 +170,50 @@ def reconstruct(
         best=solutions[0],
         hall_of_fame=solutions,
         evaluations=evaluations,
-        generations=outcome.generations,
+        generations=ga["generations"],
         stop_reason=stop_reason,
         wall_time_s=time.perf_counter() - start,
         workers=workers if executor is not None else 1,
     )
+
+
+class WorkerError(RuntimeError):
+    """Worker processes kept dying: the run stops (its last checkpoint is kept)."""
+
+
+class WorkerPool:
+    """A process pool that is rebuilt when a worker dies, the lost candidates evaluated again
+    (evaluation is deterministic, so the result is the same)."""
+
+    ATTEMPTS = 3
+
+    def __init__(self, workers: int) -> None:
+        self.workers = workers
+        self.executor = self._new()
+
+    def _new(self) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(max_workers=self.workers, initializer=ignore_sigint)
+
+    def map(self, fn: Callable[[Any], Any], parts: list[Any]) -> list[Any]:
+        for _ in range(self.ATTEMPTS):
+            try:
+                return list(self.executor.map(fn, parts))
+            except BrokenProcessPool:
+                log.warning("a worker process died; evaluating its candidates again")
+                self.executor.shutdown(wait=False, cancel_futures=True)
+                self.executor = self._new()
+        raise WorkerError(f"worker processes died {self.ATTEMPTS} times in one generation")
+
+    def __enter__(self) -> WorkerPool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.executor.shutdown(wait=True, cancel_futures=True)
+
+
+def ignore_sigint() -> None:
+    """Worker initialiser: Ctrl-C is the main process's to handle (it ends the generation)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _solution(problem: ReconstructionProblem, vector: list[float]) -> Solution:

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from deap import cma
 
-from pymrecon.search.ga import EvaluateMany, Individual
+from pymrecon.search.ga import EvaluateMany, Individual, population_stats
 from pymrecon.search.genes import GeneSpace
 from pymrecon.search.operators import reflect
 
@@ -46,63 +46,94 @@ def refine_cmaes(
     penalty_mm: float,
     record: Callable[[dict[str, Any]], None],
     clock_start: float,
+    on_iteration: Callable[[dict[str, Any]], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+    resume: dict[str, Any] | None = None,
 ) -> RefineOutcome:
     """Run CMA-ES from ``start`` until ``target_mm``, the budget, or a collapsed step size.
 
-    ``population`` samples per iteration (0: twice CMA-ES's default 4 + 3 ln n).
+    ``population`` samples per iteration (0: twice CMA-ES's default 4 + 3 ln n). After
+    every iteration ``on_iteration`` receives a JSON-ready snapshot; ``resume`` continues
+    from one exactly.
     """
     low, high = space.low, space.high
     width = np.where(high > low, high - low, 1.0)
     n = len(space)
-    np.random.seed((seed * 7919 + 17) % 2**32)
     lam = population or 2 * (4 + int(3 * math.log(n)))
     strategy = cma.Strategy(
         centroid=list((np.asarray(start) - low) / width), sigma=sigma, lambda_=lam
     )
-    best_vector, best_fitness = list(start), float(start_fitness)
-    evaluations, gen = 0, first_generation
+    if resume is None:
+        np.random.seed((seed * 7919 + 17) % 2**32)
+        best_vector, best_fitness = list(start), float(start_fitness)
+        evaluations, gen = 0, first_generation
+    else:
+        for name, value in resume["strategy"].items():
+            setattr(strategy, name, np.array(value) if isinstance(value, list) else value)
+        kind, keys, pos, has_gauss, cached = resume["np_random"]
+        np.random.set_state((kind, np.array(keys, dtype=np.uint32), pos, has_gauss, cached))
+        best_vector, best_fitness = list(resume["best_vector"]), float(resume["best_fitness"])
+        evaluations, gen = int(resume["evaluations"]), int(resume["gen"])
     stop_reason = "evaluation budget"
-    while evaluations + lam <= max_evaluations:
+    while True:
         if best_fitness < target_mm:
             stop_reason = "target"
+            break
+        if evaluations + lam > max_evaluations:
             break
         if strategy.sigma < 1e-9:
             stop_reason = "converged"
             break
-        population = strategy.generate(Individual)
+        if should_stop is not None and should_stop():
+            stop_reason = "interrupted"
+            break
+        samples = strategy.generate(Individual)
         vectors = []
-        for ind in population:
+        for ind in samples:
             for i in range(n):
                 ind[i] = reflect(ind[i], 0.0, 1.0)
             vectors.append([float(low[i] + ind[i] * width[i]) for i in range(n)])
         fitness = evaluate_many(vectors)
         evaluations += len(vectors)
-        for ind, f in zip(population, fitness, strict=True):
+        for ind, f in zip(samples, fitness, strict=True):
             ind.fitness.values = (f,)
-        strategy.update(population)
+        strategy.update(samples)
         i_best = int(np.argmin(fitness))
         if fitness[i_best] < best_fitness:
             best_fitness, best_vector = float(fitness[i_best]), vectors[i_best]
-        values = np.asarray(fitness)
-        ok = values[values < penalty_mm]
-        ok = ok if ok.size else values
-        record(
-            {
-                "gen": gen,
-                "nevals": len(vectors),
-                "best": best_fitness,
-                "mean": float(ok.mean()),
-                "std": float(ok.std()),
-                "worst": float(ok.max()),
-                "infeasible": int(np.sum(values >= penalty_mm)),
-                "elapsed_s": time.perf_counter() - clock_start,
-                "phase": "refine",
-            }
-        )
+        entry: dict[str, Any] = {"gen": gen, "nevals": len(vectors)}
+        entry.update(population_stats(fitness, penalty_mm))
+        entry["best"] = best_fitness  # best so far, as in the GA's rows
+        entry["elapsed_s"] = time.perf_counter() - clock_start
+        entry["phase"] = "refine"
+        record(entry)
         gen += 1
-    else:
-        if best_fitness < target_mm:
-            stop_reason = "target"
+        if on_iteration is not None:
+            on_iteration(
+                {
+                    "strategy": {k: _plain(v) for k, v in vars(strategy).items()},
+                    "np_random": _np_state(),
+                    "best_vector": best_vector,
+                    "best_fitness": best_fitness,
+                    "evaluations": evaluations,
+                    "gen": gen,
+                }
+            )
     return RefineOutcome(
         best_vector, best_fitness, evaluations, gen - first_generation, stop_reason
     )
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
+
+
+def _np_state() -> list[Any]:
+    kind, keys, pos, has_gauss, cached = np.random.get_state()
+    return [kind, keys.tolist(), int(pos), int(has_gauss), float(cached)]
