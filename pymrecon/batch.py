@@ -23,8 +23,12 @@ from numpy.typing import NDArray
 from pymrecon.core import tyres
 from pymrecon.scenario import Scene, SimulationSettings
 from pymrecon.simulation import (
+    BATCH_READ,
+    BATCH_WRITE,
     COLLISION_SLOP_M,
+    READ_FIELDS,
     VEHICLE_COLLISION_TYPE,
+    WRITE_FIELDS,
     BodyStart,
     InitialContact,
     aero_of,
@@ -36,19 +40,7 @@ Vec = NDArray[np.float64]
 #: Distance between the cells of neighbouring candidates, m.
 CELL_SPACING_M = 2000.0
 
-_READ = (
-    batch.BodyFields.BODY_ID
-    | batch.BodyFields.POSITION
-    | batch.BodyFields.ANGLE
-    | batch.BodyFields.VELOCITY
-    | batch.BodyFields.ANGULAR_VELOCITY
-)
-_WRITE = (
-    batch.BodyFields.VELOCITY
-    | batch.BodyFields.ANGULAR_VELOCITY
-    | batch.BodyFields.FORCE
-    | batch.BodyFields.TORQUE
-)
+_READ = READ_FIELDS | batch.BodyFields.BODY_ID
 
 
 @dataclass(frozen=True)
@@ -157,7 +149,7 @@ def simulate_many(
             out = np.zeros((n, 6))
             write.set_float_buf(out)
             reorder = False
-        state = np.frombuffer(read.float_buf(), dtype=float).reshape(n, 6)
+        state = np.frombuffer(read.float_buf(), dtype=float).reshape(n, 6)[:, BATCH_READ]
         rest = tyres.at_rest(state[:, 3:5], state[:, 5], *thresholds)
         if step >= max_steps or rest.any():
             moving = np.zeros(k, dtype=bool)
@@ -181,11 +173,11 @@ def simulate_many(
         force, torque = tyres.chassis_forces(
             state[:, 2], state[:, 3:5], state[:, 5], *rows[:3], rows[3], dt
         )
-        out[:, 0:3] = state[:, 3:6]
-        out[:, 3:5] = force
-        out[:, 5] = torque
+        out[:, BATCH_WRITE[0:3]] = state[:, 3:6]
+        out[:, BATCH_WRITE[3:5]] = force
+        out[:, BATCH_WRITE[5]] = torque
         out[rest] = 0.0
-        batch.set_space_bodies(space, _WRITE, write)
+        batch.set_space_bodies(space, WRITE_FIELDS, write)
         contact.time = step * dt
         space.step(dt)
         if step == 0:

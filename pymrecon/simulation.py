@@ -30,18 +30,57 @@ Vec = NDArray[np.float64]
 COLLISION_SLOP_M = 1e-4
 VEHICLE_COLLISION_TYPE = 1
 
-_READ = (
+READ_FIELDS = (
     batch.BodyFields.POSITION
     | batch.BodyFields.ANGLE
     | batch.BodyFields.VELOCITY
     | batch.BodyFields.ANGULAR_VELOCITY
 )
-_WRITE = (
+WRITE_FIELDS = (
     batch.BodyFields.VELOCITY
     | batch.BodyFields.ANGULAR_VELOCITY
     | batch.BodyFields.FORCE
     | batch.BodyFields.TORQUE
 )
+
+
+def _probe_batch_layout() -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Column orders of pymunk.batch buffers, found by experiment (the module is
+    experimental and its order has changed between releases, 7.3 to 7.4).
+
+    Returns ``read``, with raw[:, read] = (x, y, angle, vx, vy, omega), and ``write``, with
+    raw[:, write] = (vx, vy, omega, fx, fy, torque).
+    """
+    space = pymunk.Space()
+    body = pymunk.Body(1.0, 1.0)
+    body.position = (11.0, 12.0)
+    body.angle = 13.0
+    body.velocity = (14.0, 15.0)
+    body.angular_velocity = 16.0
+    space.add(body, pymunk.Circle(body, 1.0))
+    buf = batch.Buffer()
+    batch.get_space_bodies(space, READ_FIELDS, buf)
+    raw = np.frombuffer(buf.float_buf(), dtype=float).tolist()
+    read = np.array([raw.index(v) for v in (11.0, 12.0, 13.0, 14.0, 15.0, 16.0)], dtype=np.intp)
+    values = np.array([21.0, 22.0, 23.0, 24.0, 25.0, 26.0])
+    out = batch.Buffer()
+    out.set_float_buf(values)
+    batch.set_space_bodies(space, WRITE_FIELDS, out)
+    got = [
+        body.velocity.x,
+        body.velocity.y,
+        body.angular_velocity,
+        body.force.x,
+        body.force.y,
+        body.torque,
+    ]
+    write = np.array([values.tolist().index(v) for v in got], dtype=np.intp)
+    return read, write
+
+
+#: raw_read[:, BATCH_READ] is (x, y, angle, vx, vy, omega); raw_write[:, BATCH_WRITE] is
+#: (vx, vy, omega, fx, fy, torque).
+BATCH_READ, BATCH_WRITE = _probe_batch_layout()
 
 
 @dataclass(frozen=True)
@@ -171,8 +210,8 @@ def simulate_motion(
     state = np.empty((n, 6))
     while True:
         read.clear()
-        batch.get_space_bodies(space, _READ, read)
-        state[:] = np.frombuffer(read.float_buf(), dtype=float).reshape(n, 6)
+        batch.get_space_bodies(space, READ_FIELDS, read)
+        state[:] = np.frombuffer(read.float_buf(), dtype=float).reshape(n, 6)[:, BATCH_READ]
         rest = tyres.at_rest(state[:, 3:5], state[:, 5], speed_threshold, yaw_threshold)
         newly = rest & np.isnan(stop_time)
         stop_time[newly] = step * dt
@@ -185,12 +224,11 @@ def simulate_motion(
         force, torque = tyres.chassis_forces(
             state[:, 2], state[:, 3:5], state[:, 5], wheels, wheel_friction, cap_mass, aero, dt
         )
-        out[:, 0:2] = state[:, 3:5]
-        out[:, 2] = state[:, 5]
-        out[:, 3:5] = force
-        out[:, 5] = torque
+        out[:, BATCH_WRITE[0:3]] = state[:, 3:6]
+        out[:, BATCH_WRITE[3:5]] = force
+        out[:, BATCH_WRITE[5]] = torque
         out[rest] = 0.0
-        batch.set_space_bodies(space, _WRITE, write)
+        batch.set_space_bodies(space, WRITE_FIELDS, write)
         contact.time = step * dt
         space.step(dt)
         if step == 0:

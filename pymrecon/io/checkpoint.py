@@ -26,8 +26,13 @@ def fingerprint(scenario: Scenario, settings: Any) -> str:
 
 
 def write_checkpoint(path: str | Path, fingerprint_: str, state: dict[str, Any]) -> None:
-    data = {"format": FORMAT, "version": VERSION, "pymrecon_version": __version__,
-            "fingerprint": fingerprint_, "state": state}
+    data = {
+        "format": FORMAT,
+        "version": VERSION,
+        "pymrecon_version": __version__,
+        "fingerprint": fingerprint_,
+        "state": state,
+    }
     write_text_atomic(path, json.dumps(data, separators=(",", ":")))
 
 
@@ -47,11 +52,19 @@ def read_checkpoint(path: str | Path, fingerprint_: str) -> dict[str, Any]:
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise InputError("--resume", "not a pymrecon checkpoint", where)
     if data.get("version") != VERSION:
-        raise InputError("--resume", f"checkpoint format version {data.get('version')!r} is "
-                         f"not {VERSION} (written by pymrecon {data.get('pymrecon_version')})", where)
+        raise InputError(
+            "--resume",
+            f"checkpoint format version {data.get('version')!r} is "
+            f"not {VERSION} (written by pymrecon {data.get('pymrecon_version')})",
+            where,
+        )
     if data.get("fingerprint") != fingerprint_:
-        raise InputError("--resume", "the checkpoint was written for another scenario or other "
-                         "search settings: resume with the same ones, or start in a new DIR", where)
+        raise InputError(
+            "--resume",
+            "the checkpoint was written for another scenario or other "
+            "search settings: resume with the same ones, or start in a new DIR",
+            where,
+        )
     state = data.get("state")
     if not isinstance(state, dict) or state.get("phase") not in ("ga", "refine"):
         raise InputError("--resume", "corrupt checkpoint (no search state)", where)
