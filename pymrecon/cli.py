@@ -8,9 +8,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -98,6 +101,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from pymrecon.forward import simulate
+    from pymrecon.io.atomic import write_bytes_atomic
     from pymrecon.io.export import forward_to_dict, write_forward_outputs
     from pymrecon.io.scenario_file import load_scenario, write_evidence
 
@@ -124,7 +128,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if args.write_evidence:
         target = Path(args.write_evidence)
         if target != Path(args.scenario):
-            target.write_bytes(Path(args.scenario).read_bytes())
+            write_bytes_atomic(target, Path(args.scenario).read_bytes())
         write_evidence(
             target,
             result.evidence(),
@@ -194,8 +198,30 @@ def _format_reconstruction(data: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+@contextmanager
+def _sigint_ends_generation() -> Iterator[dict[str, bool]]:
+    """While inside: the first Ctrl-C asks the run to stop after the current generation
+    (``stop["asked"]``), a second one aborts at once."""
+    stop = {"asked": False}
+
+    def on_sigint(signum: int, frame: object) -> None:
+        if stop["asked"]:
+            raise KeyboardInterrupt
+        stop["asked"] = True
+        print(
+            "pymrecon: stopping after this generation (Ctrl-C again to abort now)",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    try:
+        yield stop
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _cmd_reconstruct(args: argparse.Namespace) -> int:
-    import signal
 
     from pymrecon.io.checkpoint import (
         CHECKPOINT_NAME,
@@ -230,20 +256,7 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
     resume = read_checkpoint(checkpoint_path, key) if args.resume else None
     out.mkdir(parents=True, exist_ok=True)
 
-    stop = {"asked": False}
-
-    def on_sigint(signum: int, frame: object) -> None:
-        if stop["asked"]:
-            raise KeyboardInterrupt
-        stop["asked"] = True
-        print(
-            "pymrecon: stopping after this generation (Ctrl-C again to abort now)",
-            file=sys.stderr,
-            flush=True,
-        )
-
-    previous = signal.signal(signal.SIGINT, on_sigint)
-    try:
+    with _sigint_ends_generation() as stop:
         result = reconstruct(
             scenario,
             settings,
@@ -253,14 +266,6 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
             resume=resume,
             should_stop=lambda: stop["asked"],
         )
-    except (KeyError, TypeError, ValueError, IndexError) as exc:
-        if resume is None:
-            raise
-        raise InputError(
-            "--resume", f"corrupt checkpoint ({type(exc).__name__}: {exc})", str(checkpoint_path)
-        ) from None
-    finally:
-        signal.signal(signal.SIGINT, previous)
     paths = result.write(out, figures=not args.no_figures)
     data = result.to_dict()
     print(json.dumps(data, indent=2) if args.json else _format_reconstruction(data))
@@ -295,10 +300,11 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
     source = Path(args.path)
     size = _parse_size(args.size)
-    if args.fps <= 0:
-        raise InputError("--fps", f"must be > 0, got {args.fps}")
-    if args.speed <= 0:
-        raise InputError("--speed", f"must be > 0, got {args.speed}")
+    for name, value in (("--fps", args.fps), ("--speed", args.speed)):
+        if not (math.isfinite(value) and value > 0):
+            raise InputError(name, f"must be a finite number > 0, got {value}")
+    if not 10 <= args.dpi <= 1000:
+        raise InputError("--dpi", f"must be between 10 and 1000, got {args.dpi}")
     suffix = ".gif" if args.gif else ".mp4"
     if source.is_dir():
         result_path = source / "result.json"
@@ -455,20 +461,24 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.write_evidence = args.scenario
     import logging
 
+    from pymrecon.search.reconstruct import WorkerError
+
     logging.basicConfig(format="pymrecon: %(message)s", level=logging.WARNING)
     try:
         return int(args.func(args))
     except InputError as exc:
         print(f"pymrecon: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
-    except RuntimeError as exc:  # WorkerError: the checkpoint of the last generation is kept
-        where = (
-            f"; the last checkpoint is in {args.out}, continue with --resume"
-            if getattr(args, "out", None)
-            else ""
+    except WorkerError as exc:  # the checkpoint of the last generation is kept
+        print(
+            f"pymrecon: error: {exc}; the last checkpoint is in {args.out}, continue with --resume",
+            file=sys.stderr,
         )
-        print(f"pymrecon: error: {exc}{where}", file=sys.stderr)
         return 1
+    except OSError as exc:
+        name = f"{exc.filename}: " if exc.filename else ""
+        print(f"pymrecon: error: {name}{exc.strerror or exc}", file=sys.stderr)
+        return EXIT_INPUT
     except KeyboardInterrupt:
         print("pymrecon: interrupted", file=sys.stderr)
         return 130

@@ -41,9 +41,7 @@ class ForwardResult:
         """Per vehicle: root of the summed squared marker distances to the evidence, mm."""
         if self.markers_rest_m is None:
             raise ValueError("an infeasible impact has no rest positions")
-        measured = np.array([e.points() for e in evidence], dtype=float)
-        d2 = np.sum((self.markers_rest_m - measured) ** 2, axis=-1)
-        return 1000.0 * np.sqrt(d2.sum(axis=1))
+        return marker_errors_mm(self.markers_rest_m, evidence)
 
     def fitness_mm(self, evidence: tuple[RestEvidence, RestEvidence]) -> float:
         """The paper's evaluation function: sqrt of the sum of squared distances of the
@@ -62,6 +60,22 @@ class ForwardResult:
             )
             for i in range(2)
         )
+
+
+def rest_markers(vehicles: tuple[Vehicle, Vehicle], positions: Vec, headings: Vec) -> Vec:
+    """Global positions of both vehicles' marker points (2 vehicles, 2 markers, 2)."""
+    return np.stack(
+        [
+            local_to_global(v.markers_local(), positions[i], headings[i])
+            for i, v in enumerate(vehicles)
+        ]
+    )
+
+
+def marker_errors_mm(markers: Vec, evidence: tuple[RestEvidence, RestEvidence]) -> Vec:
+    """Per vehicle: root of the summed squared marker distances to the evidence, mm."""
+    measured = np.array([e.points() for e in evidence], dtype=float)
+    return 1000.0 * np.sqrt(np.sum((markers - measured) ** 2, axis=(1, 2)))
 
 
 def body_starts(vehicles: tuple[Vehicle, Vehicle], crash: Crash) -> list[BodyStart]:
@@ -90,14 +104,7 @@ def run_forward(
         contact_restitution=impact.restitution,
         contact_friction=impact.secondary_friction,
     )
-    markers = np.stack(
-        [
-            local_to_global(
-                v.markers_local(), motion.rest_position_m[i], motion.rest_heading_rad[i]
-            )
-            for i, v in enumerate(vehicles)
-        ]
-    )
+    markers = rest_markers(vehicles, motion.rest_position_m, motion.rest_heading_rad)
     return ForwardResult(pre, crash, motion, markers)
 
 

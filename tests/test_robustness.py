@@ -145,6 +145,19 @@ def test_corrupt_or_foreign_checkpoints_are_refused(tmp_path, content, message):
     assert message in err and len(err.strip().splitlines()) == 1
 
 
+def test_a_checkpoint_with_a_broken_state_is_refused(tmp_path):
+    out = tmp_path / "run"
+    proc = cli("reconstruct", SCENARIOS / "oblique_lateral.toml", "--out", out, *RUN)
+    proc.communicate(timeout=300)
+    data = json.loads((out / CHECKPOINT_NAME).read_text())
+    del data["state"]["refine"]["strategy"]
+    (out / CHECKPOINT_NAME).write_text(json.dumps(data))
+    proc = cli("reconstruct", SCENARIOS / "oblique_lateral.toml", "--out", out, *RUN, "--resume")
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 2
+    assert "corrupt checkpoint (refine.strategy is missing or not a dict)" in err
+
+
 def test_resume_with_other_settings_is_refused(tmp_path):
     out = tmp_path / "run"
     proc = cli("reconstruct", SCENARIOS / "oblique_lateral.toml", "--out", out, *RUN)

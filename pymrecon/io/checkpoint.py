@@ -66,6 +66,63 @@ def read_checkpoint(path: str | Path, fingerprint_: str) -> dict[str, Any]:
             where,
         )
     state = data.get("state")
-    if not isinstance(state, dict) or state.get("phase") not in ("ga", "refine"):
-        raise InputError("--resume", "corrupt checkpoint (no search state)", where)
+    problem = _structure_problem(state)
+    if problem:
+        raise InputError("--resume", f"corrupt checkpoint ({problem})", where)
     return state
+
+
+_GA_KEYS = {
+    "gen": int,
+    "population": list,
+    "hall_of_fame": list,
+    "logbook": list,
+    "rng": list,
+    "cache": list,
+    "evaluations": int,
+    "elapsed_s": float,
+}
+_GA_RESULT_KEYS = {
+    "hall_of_fame": list,
+    "logbook": list,
+    "evaluations": int,
+    "generations": int,
+    "stop_reason": str,
+    "elapsed_s": float,
+}
+_REFINE_KEYS = {
+    "strategy": dict,
+    "np_random": list,
+    "best_vector": list,
+    "best_fitness": float,
+    "evaluations": int,
+    "gen": int,
+}
+
+
+def _missing(node: Any, keys: dict[str, type], where: str) -> str:
+    if not isinstance(node, dict):
+        return f"{where} is not a table"
+    for key, kind in keys.items():
+        value = node.get(key)
+        ok = isinstance(value, (int, float)) if kind is float else isinstance(value, kind)
+        if not ok or isinstance(value, bool):
+            return f"{where}.{key} is missing or not a {kind.__name__}"
+    return ""
+
+
+def _structure_problem(state: Any) -> str:
+    """What is wrong with a saved search state's structure ('' if nothing)."""
+    if not isinstance(state, dict) or state.get("phase") not in ("ga", "refine"):
+        return "no search state"
+    if state["phase"] == "ga":
+        problem = _missing(state.get("ga"), _GA_KEYS, "ga")
+        if not problem and not state["ga"]["population"]:
+            problem = "ga.population is empty"
+        return problem
+    return (
+        _missing(state.get("ga"), _GA_RESULT_KEYS, "ga")
+        or _missing(state.get("refine"), _REFINE_KEYS, "refine")
+        or ("" if isinstance(state.get("logbook"), list) else "logbook is missing")
+        or ("" if isinstance(state.get("elapsed_s"), (int, float)) else "elapsed_s is missing")
+    )

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -198,37 +199,46 @@ def render_video(
     times = frame_times(renderer.motion.end_time_s, fps, speed, hold_s)
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.stem}.part{target.suffix}")
-    if gif:
-        writer = imageio_ffmpeg.write_frames(
-            str(tmp),
-            renderer.size,
-            pix_fmt_in="rgba",
-            pix_fmt_out="pal8",
-            fps=fps,
-            codec="gif",
-            macro_block_size=1,
-            output_params=["-filter_complex", "split[a][b];[a]palettegen[p];[b][p]paletteuse"],
-        )
-    else:
-        writer = imageio_ffmpeg.write_frames(
-            str(tmp),
-            renderer.size,
-            pix_fmt_in="rgba",
-            fps=fps,
-            codec="libx264",
-            quality=8,
-            macro_block_size=2,
-        )
-    writer.send(None)
+    fd, tmp_name = tempfile.mkstemp(
+        prefix=f".{target.stem}.", suffix=target.suffix, dir=target.parent
+    )
+    os.close(fd)
+    tmp = Path(tmp_name)
     try:
-        for k, t in enumerate(times):
-            writer.send(renderer.draw(float(t)).tobytes())
-            if progress is not None:
-                progress(k + 1, len(times))
-    finally:
-        writer.close()
-    os.replace(tmp, target)
+        if gif:
+            writer = imageio_ffmpeg.write_frames(
+                str(tmp),
+                renderer.size,
+                pix_fmt_in="rgba",
+                pix_fmt_out="pal8",
+                fps=fps,
+                codec="gif",
+                macro_block_size=1,
+                output_params=["-filter_complex", "split[a][b];[a]palettegen[p];[b][p]paletteuse"],
+            )
+        else:
+            writer = imageio_ffmpeg.write_frames(
+                str(tmp),
+                renderer.size,
+                pix_fmt_in="rgba",
+                fps=fps,
+                codec="libx264",
+                quality=8,
+                macro_block_size=2,
+            )
+        writer.send(None)
+        try:
+            for k, t in enumerate(times):
+                writer.send(renderer.draw(float(t)).tobytes())
+                if progress is not None:
+                    progress(k + 1, len(times))
+        finally:
+            writer.close()
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, target)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return len(times)
 
 

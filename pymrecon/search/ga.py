@@ -58,6 +58,7 @@ class SearchSettings:
     child_mutation: float = 0.5  #: chance that a crossover child is also mutated
     tournament_size: int = 3  #: 0 selects by stochastic universal sampling on rank instead
     hall_of_fame_size: int = 10
+    batch_size: int = 25  #: candidates simulated together in one Pymunk space
     refine_evaluations: int = 3000  #: CMA-ES budget after the GA; 0 switches refinement off
     refine_target_mm: float = 0.1  #: refinement stops below this fitness
     refine_sigma: float = 0.02  #: initial CMA-ES step, as a fraction of each gene's range
@@ -77,6 +78,7 @@ class SearchSettings:
             ("tournament_size", self.tournament_size >= 0, "must be >= 0"),
             ("child_mutation", 0 <= self.child_mutation <= 1, "must be between 0 and 1"),
             ("hall_of_fame_size", self.hall_of_fame_size >= 1, "must be >= 1"),
+            ("batch_size", self.batch_size >= 1, "must be >= 1"),
             ("refine_evaluations", self.refine_evaluations >= 0, "must be >= 0"),
             ("refine_target_mm", self.refine_target_mm >= 0, "must be >= 0"),
             ("refine_sigma", 0 < self.refine_sigma <= 1, "must be in (0, 1]"),
@@ -84,6 +86,12 @@ class SearchSettings:
                 "refine_population",
                 self.refine_population in (0,) or self.refine_population >= 4,
                 "must be 0 (automatic) or at least 4",
+            ),
+            (
+                "refine_evaluations",
+                self.refine_evaluations == 0
+                or self.refine_evaluations >= (self.refine_population or 8),
+                "must be 0 (no refinement) or enough for one iteration (refine_population)",
             ),
         ]
         for name, ok, problem in checks:
@@ -140,7 +148,7 @@ def select_tournament(
     return chosen
 
 
-def _rows(individuals: Any) -> list[list[float]]:
+def rows_of(individuals: Any) -> list[list[float]]:
     """Individuals as JSON-ready rows: genes, then fitness."""
     return [[*map(float, ind), float(ind.fitness.values[0])] for ind in individuals]
 
@@ -198,8 +206,6 @@ def run_ga(
     stop reason "interrupted".
     """
     rng = random.Random(settings.seed)
-    random.seed(settings.seed)  # DEAP's own helpers draw from these; keep them seeded too
-    np.random.seed(settings.seed % 2**32)
     low, high = space.low.tolist(), space.high.tolist()
 
     toolbox = base.Toolbox()
@@ -267,8 +273,8 @@ def run_ga(
     def snapshot() -> dict[str, Any]:
         return {
             "gen": gen,
-            "population": _rows(population),
-            "hall_of_fame": _rows(hof),
+            "population": rows_of(population),
+            "hall_of_fame": rows_of(hof),
             "logbook": [dict(e) for e in logbook],
             "rng": _rng_state(rng),
             "cache": [[*key, value] for key, value in cache.items()],
@@ -286,7 +292,8 @@ def run_ga(
     else:
         gen = int(resume["gen"])
         population = _individuals(resume["population"])
-        hof.update(_individuals(resume["hall_of_fame"]))
+        hof.items = _individuals(resume["hall_of_fame"])  # as saved: ties keep their order
+        hof.keys = [ind.fitness for ind in reversed(hof.items)]
         for row in resume["logbook"]:
             logbook.record(**row)
         rng.setstate((resume["rng"][0], tuple(resume["rng"][1]), resume["rng"][2]))
@@ -298,13 +305,13 @@ def run_ga(
         on_generation(snapshot())
     stop_reason = "generation limit"
     while True:
-        if should_stop is not None and should_stop():
-            stop_reason = "interrupted"
-            break
         if entry["best"] < settings.threshold_mm:
             stop_reason = "threshold"
             break
         if gen >= settings.generations:
+            break
+        if should_stop is not None and should_stop():
+            stop_reason = "interrupted"
             break
         gen += 1
         elites = [toolbox.clone(ind) for ind in tools.selBest(population, settings.elite)]

@@ -15,11 +15,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from pymrecon.batch import simulate_many
-from pymrecon.core.frames import local_to_global
 from pymrecon.core.impact import ImpactStatus
 from pymrecon.crash import Crash, collide
 from pymrecon.errors import InputError
-from pymrecon.forward import ForwardResult, body_starts, run_forward
+from pymrecon.forward import (
+    ForwardResult,
+    body_starts,
+    marker_errors_mm,
+    rest_markers,
+    run_forward,
+)
 from pymrecon.scenario import RestEvidence, Scenario
 from pymrecon.search.genes import GeneSpace
 
@@ -70,12 +75,15 @@ class ReconstructionProblem:
         return run_forward(s.vehicles, pre, impact, s.scene, s.simulation)
 
     def score(self, result: ForwardResult) -> float:
-        if not result.feasible:
+        if not result.feasible or result.motion is None or result.markers_rest_m is None:
             return PENALTY_MM * (1.0 + infeasibility(result.crash))
-        fitness = result.fitness_mm(self.evidence)
-        if result.motion is not None and result.motion.time_limit_reached:
-            return PENALTY_MM + fitness  # not at rest: its positions are not rest positions
-        return fitness
+        return self.score_rest(result.markers_rest_m, result.motion.time_limit_reached)
+
+    def score_rest(self, markers: np.ndarray, time_limit_reached: bool) -> float:
+        """The paper's fitness of simulated rest markers (mm); a run that was still moving at
+        the time limit is penalised, its positions are not rest positions."""
+        fitness = float(np.sqrt(np.sum(marker_errors_mm(markers, self.evidence) ** 2)))
+        return PENALTY_MM + fitness if time_limit_reached else fitness
 
     def evaluate(self, vector: Sequence[float]) -> float:
         """Fitness of one candidate, mm."""
@@ -104,17 +112,7 @@ class ReconstructionProblem:
             contact_friction=[impacts[i].secondary_friction for i in physical],
         )
         out = [PENALTY_MM * (1.0 + infeasibility(c)) for c in crashes]
-        measured = np.array([e.points() for e in self.evidence], dtype=float)
-        markers_local = [v.markers_local() for v in s.vehicles]
         for i, rest in zip(physical, rests, strict=True):
-            markers = np.stack(
-                [
-                    local_to_global(
-                        markers_local[j], rest.rest_position_m[j], rest.rest_heading_rad[j]
-                    )
-                    for j in range(2)
-                ]
-            )
-            fitness = 1000.0 * float(np.sqrt(np.sum((markers - measured) ** 2)))
-            out[i] = PENALTY_MM + fitness if rest.time_limit_reached else fitness
+            markers = rest_markers(s.vehicles, rest.rest_position_m, rest.rest_heading_rad)
+            out[i] = self.score_rest(markers, rest.time_limit_reached)
         return out

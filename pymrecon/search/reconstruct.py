@@ -14,7 +14,7 @@ from typing import Any
 
 from pymrecon.errors import InputError
 from pymrecon.scenario import Scenario
-from pymrecon.search.ga import EvaluateMany, SearchSettings, run_ga
+from pymrecon.search.ga import EvaluateMany, SearchSettings, rows_of, run_ga
 from pymrecon.search.problem import PENALTY_MM, ReconstructionProblem
 from pymrecon.search.refine import refine_cmaes
 from pymrecon.search.result import ReconstructionResult, Solution
@@ -35,15 +35,16 @@ def settings_from_scenario(scenario: Scenario, **overrides: Any) -> SearchSettin
 
 
 def chunked_evaluator(
-    problem: ReconstructionProblem, executor: Executor, chunks: int
+    problem: ReconstructionProblem, executor: Executor | WorkerPool | None, batch_size: int
 ) -> EvaluateMany:
-    """Score candidates in ``chunks`` ordered chunks on any concurrent.futures executor."""
+    """Score candidates in consecutive chunks of ``batch_size``, each simulated in a Pymunk
+    space of its own: on the executor's workers if one is given, else here. The chunks are
+    the same either way, so the results do not depend on the executor or worker count."""
 
     def evaluate_many(vectors: list[list[float]]) -> list[float]:
-        n = max(1, min(chunks, len(vectors)))
-        bounds = [round(i * len(vectors) / n) for i in range(n + 1)]
-        parts = [vectors[bounds[i] : bounds[i + 1]] for i in range(n)]
-        return [f for part in executor.map(problem.evaluate_many, parts) for f in part]
+        parts = [vectors[i : i + batch_size] for i in range(0, len(vectors), batch_size)]
+        mapper = executor.map if executor is not None else map
+        return [f for part in mapper(problem.evaluate_many, parts) for f in part]
 
     return evaluate_many
 
@@ -74,10 +75,7 @@ def reconstruct(
     with ExitStack() as stack:
         if executor is None and workers > 1:
             executor = stack.enter_context(WorkerPool(workers))
-        if executor is not None:
-            evaluate_many = chunked_evaluator(problem, executor, 4 * max(workers, 1))
-        else:
-            evaluate_many = problem.evaluate_many
+        evaluate_many = chunked_evaluator(problem, executor, settings.batch_size)
 
         if resume is not None and resume["phase"] == "refine":
             ga = resume["ga"]
@@ -95,9 +93,7 @@ def reconstruct(
                 else None,
             )
             ga = {
-                "hall_of_fame": [
-                    [*map(float, ind), ind.fitness.values[0]] for ind in outcome.hall_of_fame
-                ],
+                "hall_of_fame": rows_of(outcome.hall_of_fame),
                 "logbook": [dict(entry) for entry in outcome.logbook],
                 "evaluations": outcome.evaluations,
                 "generations": outcome.generations,
