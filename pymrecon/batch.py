@@ -6,7 +6,8 @@ callback that refuses any other pair), so candidates never touch each other. Eve
 reads all bodies with ``pymunk.batch``, computes all wheel forces with one numpy call
 (pymrecon.core.tyres) and writes them back. A candidate whose vehicles are both at rest
 leaves the space and the work. Results agree with :func:`pymrecon.simulation.simulate_motion`
-to rounding (tests/test_batch.py).
+to rounding, and do not depend on which other candidates share the space
+(tests/test_batch.py).
 """
 
 from __future__ import annotations
@@ -39,6 +40,12 @@ Vec = NDArray[np.float64]
 
 #: Distance between the cells of neighbouring candidates, m.
 CELL_SPACING_M = 2000.0
+#: Where the grid of cells starts, m. Every cell origin is a whole number of metres inside
+#: [2^20, 2^21), one binade of doubles: there (origin + x) rounds exactly like
+#: origin + round(x), so a candidate's motion relative to its cell is bit for bit the same
+#: on every cell, and the results do not depend on how candidates are grouped into spaces.
+GRID_ORIGIN_M = 2.0**20
+_CELLS_PER_ROW = int((2.0**20 - 2 * CELL_SPACING_M) // CELL_SPACING_M)
 
 _READ = READ_FIELDS | batch.BodyFields.BODY_ID
 
@@ -77,9 +84,13 @@ def simulate_many(
     if k == 0:
         return []
     dt = settings.dt_s
-    cols = math.ceil(math.sqrt(k))
-    offsets = np.array(
-        [[(c % cols) * CELL_SPACING_M, (c // cols) * CELL_SPACING_M] for c in range(k)]
+    if k > _CELLS_PER_ROW**2:
+        raise ValueError(f"at most {_CELLS_PER_ROW**2} candidates fit one space")
+    cols = min(math.ceil(math.sqrt(k)), _CELLS_PER_ROW)
+    offsets = (
+        GRID_ORIGIN_M
+        + CELL_SPACING_M
+        + np.array([[(c % cols) * CELL_SPACING_M, (c // cols) * CELL_SPACING_M] for c in range(k)])
     )
     space = pymunk.Space()
     space.collision_slop = COLLISION_SLOP_M

@@ -105,8 +105,20 @@ def test_refinement_drives_the_fitness_below_a_millimetre_on_a_paper_case():
     assert result.best.fitness_mm < 1.0 < ga_best
     assert result.evaluations <= 40 + 8 * 35 + 2500
     refine_rows = [e for e in result.logbook if e["phase"] == "refine"]
-    assert refine_rows and refine_rows[-1]["best"] == pytest.approx(result.best.fitness_mm)
+    # the batched search and the one-candidate re-simulation of the best agree to a micrometre
+    assert refine_rows
+    assert refine_rows[-1]["best"] == pytest.approx(result.best.fitness_mm, abs=1e-3)
     # the reported best is what the forward model gives for the reported genes
     assert result.best.forward.fitness_mm(scenario.evidence) == pytest.approx(
         result.best.fitness_mm
     )
+
+
+def test_grouping_changes_results_by_rounding_only():
+    """A candidate's result is (nearly always bit for bit) the same in any space; the search
+    keeps its grouping fixed by its settings, so the worker count changes nothing."""
+    _, problem, vectors = random_candidates("oblique_lateral", 30, seed=9, spread=0.05)
+    whole = problem.evaluate_many(vectors)
+    halves = problem.evaluate_many(vectors[:13]) + problem.evaluate_many(vectors[13:])
+    np.testing.assert_allclose(halves, whole, rtol=0, atol=1e-6)  # mm
+    assert sum(a == b for a, b in zip(whole, halves, strict=True)) >= len(whole) - 2

@@ -40,18 +40,22 @@ def main() -> None:
     ]
     physical = sum(sum(f < PENALTY_MM for f in problem.evaluate_many(b)) for b in batches)
 
+    n_first = sum(f < PENALTY_MM for f in problem.evaluate_many(batches[0]))
     start = time.perf_counter()
     problem.evaluate_each(batches[0])
-    single = sum(f < PENALTY_MM for f in problem.evaluate_many(batches[0])) / (
-        time.perf_counter() - start
-    )
+    single = n_first / (time.perf_counter() - start)
 
     start = time.perf_counter()
     for b in batches:
         problem.evaluate_many(b)
-    batched_wall = time.perf_counter() - start
+    one_space_wall = time.perf_counter() - start
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
+    serial = chunked_evaluator(problem, None, 2)
+    start = time.perf_counter()
+    for b in batches:
+        serial(b)
+    chunked_wall = time.perf_counter() - start
     with ProcessPoolExecutor(max_workers=2) as pool:
         evaluate = chunked_evaluator(problem, pool, 2)
         evaluate(batches[0])  # start the workers
@@ -65,11 +69,16 @@ def main() -> None:
         f"dt {scenario.simulation.dt_s * 1000:g} ms, {physical} physical candidates in "
         f"{args.generations} batches"
     )
-    print(f"one-candidate path: {single:8.0f} simulations/s")
-    print(f"batched path:       {physical / batched_wall:8.0f} simulations/s (one core)")
+    print(f"one-candidate path:                    {single:6.0f} simulations/s")
     print(
-        f"batched, 2 workers: {physical / parallel_wall:8.0f} simulations/s, "
-        f"speed-up {batched_wall / parallel_wall:.2f}x"
+        f"batched, all {args.population} in one space:          "
+        f"{physical / one_space_wall:6.0f} simulations/s (one core)"
+    )
+    print(f"batched in two halves, one process:    {physical / chunked_wall:6.0f} simulations/s")
+    print(
+        f"the same chunks on 2 worker processes: {physical / parallel_wall:6.0f} simulations/s, "
+        f"speed-up {chunked_wall / parallel_wall:.2f}x over the halves in one process, "
+        f"{one_space_wall / parallel_wall:.2f}x over one space in one process"
     )
     print(f"peak memory (this process): {peak_mb:.0f} MB")
 

@@ -101,10 +101,14 @@ def chassis_forces(
     # within one step: min(F / |v|, m_cap / dt). (1e-300 keeps a resting wheel at 0 / 0.)
     scale = np.minimum(wheel_friction[:, None] / (speed + 1e-300), wheel_cap_mass / dt)
     wheel_force = -scale * contact
-    torque = np.sum((arm.conj() * wheel_force).imag, axis=1)
+    # the four wheels added in one fixed order, whatever the shape of the batch
+    wheel_torque = (arm.conj() * wheel_force).imag
+    torque = ((wheel_torque[:, 0] + wheel_torque[:, 1]) + wheel_torque[:, 2]) + wheel_torque[:, 3]
     body_v = v * turn.conj()  # u + i v in the body frame
     aero_force = -(aero[:, 0] * body_v.real + 1j * (aero[:, 1] * body_v.imag)) * turn
-    total = wheel_force.sum(axis=1) + aero_force
+    total = (
+        ((wheel_force[:, 0] + wheel_force[:, 1]) + wheel_force[:, 2]) + wheel_force[:, 3]
+    ) + aero_force
     force = np.empty((len(angle), 2))
     force[:, 0] = total.real
     force[:, 1] = total.imag

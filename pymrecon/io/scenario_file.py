@@ -58,7 +58,7 @@ SEARCH_SETTINGS = {
     "tournament_size": int,
     "child_mutation": float,
     "hall_of_fame_size": int,
-    "batch_size": int,
+    "evaluation_spaces": int,
     "refine_evaluations": int,
     "refine_target_mm": float,
     "refine_sigma": float,

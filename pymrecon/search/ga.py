@@ -58,7 +58,9 @@ class SearchSettings:
     child_mutation: float = 0.5  #: chance that a crossover child is also mutated
     tournament_size: int = 3  #: 0 selects by stochastic universal sampling on rank instead
     hall_of_fame_size: int = 10
-    batch_size: int = 25  #: candidates simulated together in one Pymunk space
+    #: Pymunk spaces each batch of candidates is split into, one per worker at a time. Fixed
+    #: by the settings, not by the worker count, so the worker count cannot change a result.
+    evaluation_spaces: int = 2
     refine_evaluations: int = 3000  #: CMA-ES budget after the GA; 0 switches refinement off
     refine_target_mm: float = 0.1  #: refinement stops below this fitness
     refine_sigma: float = 0.02  #: initial CMA-ES step, as a fraction of each gene's range
@@ -78,7 +80,7 @@ class SearchSettings:
             ("tournament_size", self.tournament_size >= 0, "must be >= 0"),
             ("child_mutation", 0 <= self.child_mutation <= 1, "must be between 0 and 1"),
             ("hall_of_fame_size", self.hall_of_fame_size >= 1, "must be >= 1"),
-            ("batch_size", self.batch_size >= 1, "must be >= 1"),
+            ("evaluation_spaces", self.evaluation_spaces >= 1, "must be >= 1"),
             ("refine_evaluations", self.refine_evaluations >= 0, "must be >= 0"),
             ("refine_target_mm", self.refine_target_mm >= 0, "must be >= 0"),
             ("refine_sigma", 0 < self.refine_sigma <= 1, "must be in (0, 1]"),

@@ -35,14 +35,16 @@ def settings_from_scenario(scenario: Scenario, **overrides: Any) -> SearchSettin
 
 
 def chunked_evaluator(
-    problem: ReconstructionProblem, executor: Executor | WorkerPool | None, batch_size: int
+    problem: ReconstructionProblem, executor: Executor | WorkerPool | None, chunks: int
 ) -> EvaluateMany:
-    """Score candidates in consecutive chunks of ``batch_size``, each simulated in a Pymunk
-    space of its own: on the executor's workers if one is given, else here. The chunks are
-    the same either way, so the results do not depend on the executor or worker count."""
+    """Score candidates in ``chunks`` consecutive chunks, each simulated in a Pymunk space
+    of its own, on the executor's workers (or here, when there is none). The chunks depend
+    on ``chunks`` only, so the results do not depend on the executor or its workers."""
 
     def evaluate_many(vectors: list[list[float]]) -> list[float]:
-        parts = [vectors[i : i + batch_size] for i in range(0, len(vectors), batch_size)]
+        n = max(1, min(chunks, len(vectors)))
+        bounds = [round(i * len(vectors) / n) for i in range(n + 1)]
+        parts = [vectors[bounds[i] : bounds[i + 1]] for i in range(n)]
         mapper = executor.map if executor is not None else map
         return [f for part in mapper(problem.evaluate_many, parts) for f in part]
 
@@ -75,7 +77,7 @@ def reconstruct(
     with ExitStack() as stack:
         if executor is None and workers > 1:
             executor = stack.enter_context(WorkerPool(workers))
-        evaluate_many = chunked_evaluator(problem, executor, settings.batch_size)
+        evaluate_many = chunked_evaluator(problem, executor, settings.evaluation_spaces)
 
         if resume is not None and resume["phase"] == "refine":
             ga = resume["ga"]
