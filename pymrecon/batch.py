@@ -25,13 +25,12 @@ from pymrecon.core import tyres
 from pymrecon.scenario import Scene, SimulationSettings
 from pymrecon.simulation import (
     BATCH_READ,
-    BATCH_WRITE,
     COLLISION_SLOP_M,
     READ_FIELDS,
     VEHICLE_COLLISION_TYPE,
-    WRITE_FIELDS,
     BodyStart,
     InitialContact,
+    advance,
     aero_of,
     yaw_rest_threshold,
 )
@@ -184,15 +183,7 @@ def simulate_many(
         force, torque = tyres.chassis_forces(
             state[:, 2], state[:, 3:5], state[:, 5], *rows[:3], rows[3], dt
         )
-        out[:, BATCH_WRITE[0:3]] = state[:, 3:6]
-        out[:, BATCH_WRITE[3:5]] = force
-        out[:, BATCH_WRITE[5]] = torque
-        out[rest] = 0.0
-        batch.set_space_bodies(space, WRITE_FIELDS, write)
-        contact.time = step * dt
-        space.step(dt)
-        if step == 0:
-            contact.after_first_step()
+        advance(space, write, out, state, rest, force, torque, contact, step, dt)
         step += 1
 
     return [

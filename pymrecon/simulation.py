@@ -224,15 +224,7 @@ def simulate_motion(
         force, torque = tyres.chassis_forces(
             state[:, 2], state[:, 3:5], state[:, 5], wheels, wheel_friction, cap_mass, aero, dt
         )
-        out[:, BATCH_WRITE[0:3]] = state[:, 3:6]
-        out[:, BATCH_WRITE[3:5]] = force
-        out[:, BATCH_WRITE[5]] = torque
-        out[rest] = 0.0
-        batch.set_space_bodies(space, WRITE_FIELDS, write)
-        contact.time = step * dt
-        space.step(dt)
-        if step == 0:
-            contact.after_first_step()
+        advance(space, write, out, state, rest, force, torque, contact, step, dt)
         step += 1
 
     poses = np.stack(frames)
@@ -248,6 +240,33 @@ def simulate_motion(
         ),
         secondary_contact_times_s=tuple(contact.secondary_times),
     )
+
+
+def advance(
+    space: pymunk.Space,
+    write: batch.Buffer,
+    out: NDArray[np.float64],
+    state: NDArray[np.float64],
+    rest: NDArray[np.bool_],
+    force: NDArray[np.float64],
+    torque: NDArray[np.float64],
+    contact: InitialContact,
+    step: int,
+    dt: float,
+) -> None:
+    """Write every body's velocities and forces (resting bodies zeroed) and step the space.
+
+    ``out`` is the float array behind ``write``, rows in the space's body order.
+    """
+    out[:, BATCH_WRITE[0:3]] = state[:, 3:6]
+    out[:, BATCH_WRITE[3:5]] = force
+    out[:, BATCH_WRITE[5]] = torque
+    out[rest] = 0.0
+    batch.set_space_bodies(space, WRITE_FIELDS, write)
+    contact.time = step * dt
+    space.step(dt)
+    if step == 0:
+        contact.after_first_step()
 
 
 def yaw_rest_threshold(vehicle: Vehicle, scene: Scene, dt: float) -> float:

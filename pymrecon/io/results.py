@@ -14,23 +14,13 @@ from pymrecon import __version__
 from pymrecon.io.atomic import write_bytes_atomic, write_text_atomic
 from pymrecon.io.export import forward_to_dict
 from pymrecon.scenario import VEHICLE_KEYS
+from pymrecon.search.ga import LOGBOOK_COLUMNS
 from pymrecon.search.genes import physical_values, unit_of
 from pymrecon.units import wrap_deg
 
 if TYPE_CHECKING:
     from pymrecon.search.result import ReconstructionResult, Solution
 
-LOGBOOK_COLUMNS = (
-    "gen",
-    "nevals",
-    "best",
-    "mean",
-    "std",
-    "worst",
-    "infeasible",
-    "elapsed_s",
-    "phase",
-)
 #: Keys of result.json that change from run to run of the same seed (timings, machine).
 EXECUTION_KEY = "execution"
 #: The scenario file as the run read it, kept beside the results.

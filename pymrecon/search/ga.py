@@ -37,6 +37,18 @@ if not hasattr(creator, "PymreconIndividual"):
     creator.create("PymreconIndividual", list, fitness=creator.PymreconFitness)
 
 Individual = creator.PymreconIndividual
+#: The columns of every logbook row (GA generations and refinement iterations).
+LOGBOOK_COLUMNS = (
+    "gen",
+    "nevals",
+    "best",
+    "mean",
+    "std",
+    "worst",
+    "infeasible",
+    "elapsed_s",
+    "phase",
+)
 #: Maps a list of gene vectors to their fitness values (mm), in order.
 EvaluateMany = Callable[[list[list[float]]], list[float]]
 
@@ -234,17 +246,7 @@ def run_ga(
         similar=lambda a, b: bool(np.all(np.abs(np.subtract(a, b)) <= 1e-6 * widths)),
     )
     logbook = tools.Logbook()
-    logbook.header = [
-        "gen",
-        "nevals",
-        "best",
-        "mean",
-        "std",
-        "worst",
-        "infeasible",
-        "elapsed_s",
-        "phase",
-    ]
+    logbook.header = list(LOGBOOK_COLUMNS)
     cache: dict[tuple[float, ...], float] = {}
     evaluations = 0
     start = time.perf_counter()
