@@ -1,4 +1,4 @@
-"""Command line: ``pymrecon simulate SCENARIO``.
+"""Command line: ``pymrecon simulate``, ``pymrecon reconstruct`` and ``pymrecon render``.
 
 Bad input ends with one line on stderr naming the file, the field and the problem, and
 exit code 2; no traceback.
@@ -126,6 +126,13 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             if not args.json:
                 print(f"wrote {path}")
     if args.write_evidence:
+        if result.motion is not None and result.motion.time_limit_reached:
+            raise InputError(
+                "--write-evidence",
+                "the vehicles were still moving at the time "
+                "limit: their positions are not rest positions",
+                scenario.source,
+            )
         target = Path(args.write_evidence)
         if target != Path(args.scenario):
             write_bytes_atomic(target, Path(args.scenario).read_bytes())

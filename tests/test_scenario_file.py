@@ -212,3 +212,17 @@ def test_write_evidence_builds_a_synthetic_case_that_round_trips(tmp_path):
     once = target.read_text()
     write_evidence(target, scenario.evidence, note=" from [pre_impact], dt = 0.002 s")
     assert target.read_text() == once
+
+
+def test_write_evidence_refuses_positions_that_are_not_rest_positions(tmp_path):
+    path = tmp_path / "short.toml"
+    path.write_text(
+        (SCENARIOS / "oblique_rear.toml")
+        .read_text()
+        .replace("time_limit_s = 30.0", "time_limit_s = 0.5")
+    )
+    before = path.read_text()
+    proc = run_cli("simulate", path, "--write-evidence")
+    assert proc.returncode == 2
+    assert "--write-evidence: the vehicles were still moving at the time limit" in proc.stderr
+    assert path.read_text() == before
