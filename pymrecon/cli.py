@@ -52,6 +52,10 @@ def _format_simulation(data: dict[str, Any]) -> str:
     row("post-impact yaw rate deg/s", lambda v: f"{v['post_impact']['yaw_rate_degps']:.1f}")
     row("delta-V km/h", lambda v: f"{v['delta_v_kmh']:.1f}")
     row("delta-V direction deg", lambda v: f"{v['delta_v_direction_deg']:.1f}")
+    row(
+        "PDOF deg (clock)",
+        lambda v: f"{v['pdof_deg']:.0f} ({v['pdof_clock']} o'clock)" if "pdof_deg" in v else "-",
+    )
     if "motion" in data:
         row("rest x m", lambda v: f"{v['rest_pose']['x_m']:.3f}")
         row("rest y m", lambda v: f"{v['rest_pose']['y_m']:.3f}")

@@ -181,6 +181,7 @@ def test_cli_text_output_names_every_reported_quantity():
     proc = run_cli("simulate", SCENARIOS / "oblique_lateral.toml")
     assert proc.returncode == 0, proc.stderr
     for label in (
+        "PDOF deg (clock)",
         "post-impact speed km/h",
         "delta-V km/h",
         "rest x m",

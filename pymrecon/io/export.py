@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from pymrecon import __version__
+from pymrecon.core.crush import principal_direction_of_force
 from pymrecon.forward import ForwardResult
 from pymrecon.io.atomic import write_text_atomic
 from pymrecon.scenario import VEHICLE_KEYS, Scenario
@@ -78,6 +79,10 @@ def forward_to_dict(scenario: Scenario, result: ForwardResult) -> dict[str, Any]
             "delta_v_kmh": _r(dv_speed),
             "delta_v_direction_deg": _r(dv_dir),
         }
+        if crash.feasible:
+            pdof_deg, clock = principal_direction_of_force(vc.delta_v_mps, vc.heading_rad)
+            entry["pdof_deg"] = _r(pdof_deg)
+            entry["pdof_clock"] = clock
         if result.motion is not None and result.markers_rest_m is not None:
             m = result.motion
             stop = float(m.stop_time_s[i])

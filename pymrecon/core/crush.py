@@ -1,0 +1,56 @@
+"""Impact severity: crush energy (CRASH3 linear stiffness), energy equivalent speed and the
+principal direction of force. Plain functions on floats (docs/model.md, "Damage energy")."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+
+
+def crush_energy_j(
+    crush_m: Sequence[float],
+    width_m: float,
+    a_npm: float,
+    b_npm2: float,
+    pdof_offset_rad: float = 0.0,
+) -> float:
+    """Deformation energy (J) of a crush profile measured at equal spacing over ``width_m``.
+
+    Force per unit width is A + B C for crush depth C (A in N/m, B in N/m^2); the profile
+    is linear between measurements, so each interval w contributes exactly
+    A w (Ci + Cj)/2 + (B/2) w (Ci^2 + Ci Cj + Cj^2)/3 + w A^2 / (2B). The sum is multiplied
+    by 1 + tan^2(alpha), alpha the angle between the force and the face normal. With six
+    measurements this is model.md's C1..C6 formula.
+    """
+    depths = [float(c) for c in crush_m]
+    if len(depths) < 2:
+        raise ValueError("a crush profile needs at least two measurements")
+    if width_m <= 0 or a_npm < 0 or b_npm2 <= 0 or any(c < 0 for c in depths):
+        raise ValueError("width and B must be positive; A and crush depths non-negative")
+    w = width_m / (len(depths) - 1)
+    energy = 0.0
+    for ci, cj in itertools.pairwise(depths):
+        energy += a_npm * w * (ci + cj) / 2.0
+        energy += 0.5 * b_npm2 * w * (ci * ci + ci * cj + cj * cj) / 3.0
+        energy += w * a_npm * a_npm / (2.0 * b_npm2)
+    return energy * (1.0 + math.tan(pdof_offset_rad) ** 2)
+
+
+def energy_equivalent_speed_mps(energy_j: float, mass_kg: float) -> float:
+    """EES: the speed at which the vehicle's kinetic energy equals ``energy_j``."""
+    return math.sqrt(2.0 * max(energy_j, 0.0) / mass_kg)
+
+
+def principal_direction_of_force(delta_v: Sequence[float], heading_rad: float) -> tuple[float, int]:
+    """PDOF of the impulse on a vehicle: the direction the force comes from, in degrees in
+    the vehicle frame (0 = from straight ahead, +90 = from the left, counter-clockwise), and
+    as a clock position (12 = frontal, 3 = right side, 6 = rear, 9 = left side).
+
+    The force on the vehicle points along its delta-V, so it comes from the opposite side.
+    """
+    towards = math.atan2(delta_v[1], delta_v[0]) - heading_rad
+    degrees = math.degrees(towards) + 180.0
+    degrees = (degrees + 180.0) % 360.0 - 180.0
+    clock = round((-degrees % 360.0) / 30.0) % 12
+    return degrees, 12 if clock == 0 else clock
