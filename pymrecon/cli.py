@@ -96,6 +96,16 @@ def _format_simulation(data: dict[str, Any]) -> str:
                 f"WARNING: time limit of {m['time_limit_s']:g} s reached before all "
                 "vehicles came to rest; the rest positions are not final."
             )
+    if "crush" in data:
+        c = data["crush"]
+        per = ", ".join(
+            f"{k} {c[k]['crush_energy_kj']:.1f} kJ (EES {c[k]['ees_kmh']:.1f} km/h)"
+            for k in ("A", "B")
+        )
+        lines.append(
+            f"Crush energy: {per}; impact dissipates {c['impact_energy_kj']:.1f} kJ, "
+            f"mismatch {c['mismatch_kj']:+.2f} kJ"
+        )
     if "fitness_mm" in data:
         lines.append(f"Fitness (paper's evaluation function): {data['fitness_mm']:.1f} mm")
     return "\n".join(lines)

@@ -182,6 +182,28 @@ class SearchSpace:
 
 
 @dataclass(frozen=True)
+class CrushEvidence:
+    """Measured crush of one vehicle: depths (m) at equal spacing over the damage width, and
+    its CRASH3 stiffness A (N/m) and B (N/m^2) where known; unknown ones are search genes."""
+
+    depths_m: tuple[float, ...]
+    width_m: float
+    stiffness_a_npm: float | None = None
+    stiffness_b_npm2: float | None = None
+
+    def __post_init__(self) -> None:
+        if len(self.depths_m) < 2:
+            raise InputError("depths_m", "needs at least two crush depths")
+        for value in self.depths_m:
+            check_finite("depths_m", value, nonneg=True)
+        check_finite("width_m", self.width_m, positive=True)
+        if self.stiffness_a_npm is not None:
+            check_finite("stiffness_a_npm", self.stiffness_a_npm, nonneg=True)
+        if self.stiffness_b_npm2 is not None:
+            check_finite("stiffness_b_npm2", self.stiffness_b_npm2, positive=True)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """Everything pymrecon knows about one case."""
 
@@ -192,6 +214,11 @@ class Scenario:
     evidence: tuple[RestEvidence, RestEvidence] | None = None
     simulation: SimulationSettings = SimulationSettings()
     search: SearchSpace | None = None
+    #: Crush of both vehicles as evidence beside the rest positions (optional).
+    crush: tuple[CrushEvidence, CrushEvidence] | None = None
+    #: Weight of the energy term in the fitness: mm per kJ of mismatch between the energy
+    #: the impact dissipates and the crush energy of both vehicles.
+    crush_weight_mm_per_kj: float = 100.0
     name: str = ""
     description: str = ""
     source: str | None = None

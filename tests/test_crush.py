@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
@@ -83,3 +84,98 @@ def test_severity_is_consistent_with_the_impact_solution():
     total = result.crash.energy_dissipated_j
     assert total > 0
     assert energy_equivalent_speed_mps(total, va.mass_kg) > 0
+
+
+def crush_case():
+    return load_scenario(SCENARIOS / "oblique_rear_crush.toml")
+
+
+def test_energy_balance_holds_on_the_synthetic_case_built_with_known_stiffness():
+    from pymrecon.search.problem import ReconstructionProblem
+
+    scenario = crush_case()
+    problem = ReconstructionProblem.from_scenario(scenario)
+    truth = problem.space.encode(scenario.pre_impact, scenario.impact)
+    dissipated = simulate(scenario).crash.energy_dissipated_j
+    energies = problem.crush_energies_j(truth)
+    assert sum(energies) == pytest.approx(dissipated, rel=1e-5)
+    assert problem.energy_term_mm(dissipated, truth) < 1.0  # under 10 J at 100 mm/kJ
+    assert problem.evaluate(truth) < 1.0
+    # a wrong stiffness breaks the balance and the fitness says so
+    stiff = dataclasses.replace(scenario.crush[1], stiffness_b_npm2=1.2e6)
+    wrong = ReconstructionProblem.from_scenario(
+        dataclasses.replace(scenario, crush=(scenario.crush[0], stiff))
+    )
+    c_a, c_b = scenario.crush
+    expected = (
+        100.0
+        * abs(
+            crush_energy_j(c_a.depths_m, c_a.width_m, c_a.stiffness_a_npm, c_a.stiffness_b_npm2)
+            + crush_energy_j(c_b.depths_m, c_b.width_m, c_b.stiffness_a_npm, 1.2e6)
+            - dissipated
+        )
+        / 1000.0
+    )
+    assert expected > 100.0
+    assert wrong.evaluate(truth) == pytest.approx(expected, abs=1.0)
+
+
+def test_identification_recovers_an_unknown_stiffness():
+    from pymrecon.scenario import Bound, SearchSpace
+    from pymrecon.search.ga import SearchSettings
+    from pymrecon.search.genes import physical_values
+    from pymrecon.search.reconstruct import reconstruct
+
+    scenario = crush_case()
+    truth_b = scenario.crush[1].stiffness_b_npm2
+    unknown = dataclasses.replace(scenario.crush[1], stiffness_b_npm2=None)
+    truth = physical_values(scenario.pre_impact, scenario.impact)
+    bounds = {
+        n: Bound(v, v)
+        for n, v in truth.items()
+        if n.split(".")[-1]
+        in ("collision_x_m", "collision_y_m", "speed_kmh", "heading_deg", "part_m")
+    }
+    bounds["B.stiffness_b_npm2"] = Bound(4.0e5, 1.6e6)
+    case = dataclasses.replace(
+        scenario, crush=(scenario.crush[0], unknown), search=SearchSpace(bounds=bounds)
+    )
+    result = reconstruct(
+        case,
+        SearchSettings(population=12, generations=4, refine_evaluations=200, refine_population=10),
+    )
+    found = result.best.values["B.stiffness_b_npm2"]
+    assert found == pytest.approx(truth_b, rel=0.01)
+
+
+def test_a_stiffness_neither_given_nor_searched_is_an_input_error():
+    from pymrecon.errors import InputError
+    from pymrecon.search.genes import GeneSpace
+
+    scenario = crush_case()
+    unknown = dataclasses.replace(scenario.crush[0], stiffness_a_npm=None)
+    with pytest.raises(InputError, match=r"crush\.A\.stiffness_a_npm: is not given"):
+        GeneSpace.from_scenario(dataclasses.replace(scenario, crush=(unknown, scenario.crush[1])))
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("depths_m", [0.1, -0.2], "crush.B.depths_m: must be >= 0"),
+        ("depths_m", [0.1], "crush.B.depths_m: needs at least two crush depths"),
+        ("width_m", 0.0, "crush.B.width_m: must be > 0"),
+        ("stiffness_b_npm2", "stiff", "crush.B.stiffness_b_npm2: must be a number"),
+        ("depth_m", [0.1, 0.2], "crush.B.depth_m: unknown key; did you mean 'depths_m'?"),
+    ],
+)
+def test_bad_crush_evidence_is_refused_in_one_line(field, value, message):
+    import tomllib
+
+    from pymrecon.errors import InputError
+    from pymrecon.io.scenario_file import scenario_from_dict
+
+    data = tomllib.loads((SCENARIOS / "oblique_rear_crush.toml").read_text())
+    data["crush"]["B"][field] = value
+    with pytest.raises(InputError) as info:
+        scenario_from_dict(data, "c.toml")
+    assert message in str(info.value) and "\n" not in str(info.value)

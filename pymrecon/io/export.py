@@ -12,7 +12,11 @@ from typing import Any
 import numpy as np
 
 from pymrecon import __version__
-from pymrecon.core.crush import principal_direction_of_force
+from pymrecon.core.crush import (
+    crush_energy_j,
+    energy_equivalent_speed_mps,
+    principal_direction_of_force,
+)
 from pymrecon.forward import ForwardResult
 from pymrecon.io.atomic import write_text_atomic
 from pymrecon.scenario import VEHICLE_KEYS, Scenario
@@ -27,8 +31,11 @@ def _r(x: float, nd: int = 6) -> float:
     return round(float(x), nd)
 
 
-def forward_to_dict(scenario: Scenario, result: ForwardResult) -> dict[str, Any]:
-    """Everything `pymrecon simulate` reports, as JSON-ready data."""
+def forward_to_dict(
+    scenario: Scenario, result: ForwardResult, stiffness: dict[str, float] | None = None
+) -> dict[str, Any]:
+    """Everything `pymrecon simulate` reports, as JSON-ready data. ``stiffness`` gives the
+    crush stiffness by gene name ("A.stiffness_a_npm", ...) where it was searched."""
     crash = result.crash
     sol = crash.solution
     out: dict[str, Any] = {
@@ -99,6 +106,8 @@ def forward_to_dict(scenario: Scenario, result: ForwardResult) -> dict[str, Any]
         if errors is not None:
             entry["rest_error_mm"] = _r(errors[i], 3)
         out["vehicles"][key] = entry
+    if scenario.crush is not None:
+        out["crush"] = _crush_balance(scenario, crash.energy_dissipated_j, stiffness or {})
     if result.motion is not None:
         m = result.motion
         out["motion"] = {
@@ -111,6 +120,29 @@ def forward_to_dict(scenario: Scenario, result: ForwardResult) -> dict[str, Any]
         }
     if errors is not None:
         out["fitness_mm"] = _r(float(np.sqrt(np.sum(errors**2))), 3)
+    return out
+
+
+def _crush_balance(
+    scenario: Scenario, dissipated_j: float, stiffness: dict[str, float]
+) -> dict[str, Any]:
+    """Crush energy and EES of each vehicle, and how well they match the impact's energy."""
+    out: dict[str, Any] = {}
+    total = 0.0
+    for key, vehicle, crush in zip(VEHICLE_KEYS, scenario.vehicles, scenario.crush, strict=True):
+        a = stiffness.get(f"{key}.stiffness_a_npm", crush.stiffness_a_npm)
+        b = stiffness.get(f"{key}.stiffness_b_npm2", crush.stiffness_b_npm2)
+        energy = crush_energy_j(crush.depths_m, crush.width_m, a, b)
+        total += energy
+        out[key] = {
+            "stiffness_a_npm": _r(a, 3),
+            "stiffness_b_npm2": _r(b, 3),
+            "crush_energy_kj": _r(energy / 1000.0),
+            "ees_kmh": _r(mps_to_kmh(energy_equivalent_speed_mps(energy, vehicle.mass_kg))),
+        }
+    out["impact_energy_kj"] = _r(dissipated_j / 1000.0)
+    out["crush_energy_kj"] = _r(total / 1000.0)
+    out["mismatch_kj"] = _r((dissipated_j - total) / 1000.0)
     return out
 
 

@@ -82,7 +82,7 @@ def result_to_dict(result: ReconstructionResult) -> dict[str, Any]:
 
     best = result.best
     scenario = scenario_with_solution(result.scenario, best)
-    solution = forward_to_dict(scenario, best.forward)
+    solution = forward_to_dict(scenario, best.forward, stiffness=best.values)
     out: dict[str, Any] = {
         "pymrecon_version": __version__,
         "scenario": scenario.source or scenario.name,
@@ -112,6 +112,13 @@ def result_to_dict(result: ReconstructionResult) -> dict[str, Any]:
         },
         EXECUTION_KEY: {"wall_time_s": round(result.wall_time_s, 3), "workers": result.workers},
     }
+    if result.scenario.crush is not None and "crush" in solution:
+        out["fitness_terms_mm"] = {
+            "rest_positions": solution.get("fitness_mm"),
+            "crush_energy": round(
+                result.scenario.crush_weight_mm_per_kj * abs(solution["crush"]["mismatch_kj"]), 3
+            ),
+        }
     if not best.physical:
         out["warning"] = "no physical candidate was found: the best fitness is a penalty"
     error = truth_error(result)

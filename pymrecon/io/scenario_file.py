@@ -23,6 +23,7 @@ from pymrecon.io.atomic import write_text_atomic
 from pymrecon.scenario import (
     VEHICLE_KEYS,
     Bound,
+    CrushEvidence,
     ImpactModel,
     PreImpact,
     RestEvidence,
@@ -65,7 +66,14 @@ SEARCH_SETTINGS = {
     "refine_population": int,
 }
 GLOBAL_GENES = ("collision_x_m", "collision_y_m", "restitution", "impulse_ratio")
-VEHICLE_GENES = ("speed_kmh", "heading_deg", "sideslip_deg", "yaw_rate_degps")
+VEHICLE_GENES = (
+    "speed_kmh",
+    "heading_deg",
+    "sideslip_deg",
+    "yaw_rate_degps",
+    "stiffness_a_npm",
+    "stiffness_b_npm2",
+)
 
 
 class _Table:
@@ -207,6 +215,8 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<scenario>") -> Scen
     evidence = _evidence(ev_t, vehicles) if ev_t else None
     search_t = top.table("search", required=False)
     search = _search(search_t, vehicles) if search_t else None
+    crush_t = top.table("crush", required=False)
+    crush, crush_weight = _crush(crush_t) if crush_t else (None, 100.0)
     top.finish()
     return Scenario(
         vehicles=vehicles,  # type: ignore[arg-type]
@@ -216,6 +226,8 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<scenario>") -> Scen
         evidence=evidence,
         simulation=simulation,
         search=search,
+        crush=crush,
+        crush_weight_mm_per_kj=crush_weight,
         name=name,
         description=description,
         source=source,
@@ -368,6 +380,33 @@ def _evidence(t: _Table, vehicles: tuple[Vehicle, ...]) -> tuple[RestEvidence, R
         out.append(_build(RestEvidence, ev, kwargs))
     t.finish()
     return (out[0], out[1])
+
+
+def _crush(t: _Table) -> tuple[tuple[CrushEvidence, CrushEvidence], float]:
+    t.expect("weight_mm_per_kj", *VEHICLE_KEYS)
+    weight = t.number("weight_mm_per_kj", 100.0)
+    if weight < 0:
+        raise t.error("weight_mm_per_kj", f"must be >= 0, got {weight:g}")
+    out = []
+    for key in VEHICLE_KEYS:
+        c = _sub(t, key)
+        c.expect("depths_m", "width_m", "stiffness_a_npm", "stiffness_b_npm2")
+        depths = c.raw("depths_m")
+        if not isinstance(depths, list):
+            raise c.error(
+                "depths_m", f"must be a list of crush depths in metres, got {_show(depths)}"
+            )
+        kwargs: dict[str, Any] = {
+            "depths_m": tuple(c._number("depths_m", v) for v in depths),
+            "width_m": c.number("width_m"),
+        }
+        for k in ("stiffness_a_npm", "stiffness_b_npm2"):
+            if c.has(k):
+                kwargs[k] = c.number(k)
+        c.finish()
+        out.append(_build(CrushEvidence, c, kwargs))
+    t.finish()
+    return (out[0], out[1]), weight
 
 
 def _bound(t: _Table, key: str) -> Bound:

@@ -30,10 +30,12 @@ REQUIRED_GENES = (
     *(f"{k}.{g}" for k in VEHICLE_KEYS for g in ("speed_kmh", "heading_deg", "part_m")),
 )
 #: Optional genes; when absent they are fixed at 0 (motion) or at the [impact] values.
+STIFFNESS_GENES = ("stiffness_a_npm", "stiffness_b_npm2")
 OPTIONAL_GENES = (
     *(f"{k}.{g}" for k in VEHICLE_KEYS for g in ("sideslip_deg", "yaw_rate_degps")),
     "restitution",
     "impulse_ratio",
+    *(f"{k}.{g}" for k in VEHICLE_KEYS for g in STIFFNESS_GENES),
 )
 ALL_GENES = REQUIRED_GENES + OPTIONAL_GENES
 
@@ -47,6 +49,8 @@ UNITS = {
     "part_m": "m",
     "sideslip_deg": "deg",
     "yaw_rate_degps": "deg/s",
+    "stiffness_a_npm": "N/m",
+    "stiffness_b_npm2": "N/m^2",
 }
 
 
@@ -87,10 +91,22 @@ class GeneSpace:
                     "is required for a reconstruction (give [low, high], or [v, v] to fix it)",
                     where,
                 )
-        defaults = {
+        defaults: dict[str, float] = {
             "restitution": scenario.impact.restitution,
             "impulse_ratio": scenario.impact.impulse_ratio,
         }
+        for key, crush in zip(VEHICLE_KEYS, scenario.crush or (), strict=False):
+            for gene in STIFFNESS_GENES:
+                name = f"{key}.{gene}"
+                value = getattr(crush, gene)
+                if value is None and name not in bounds:
+                    raise InputError(
+                        f"crush.{key}.{gene}",
+                        f"is not given: give it, or search.bounds.{key}.{gene} to identify it",
+                        where,
+                    )
+                if value is not None:
+                    defaults[name] = value
         genes, fixed = [], {}
         for name in ALL_GENES:
             if name in bounds and bounds[name].high > bounds[name].low:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pymrecon.batch import simulate_many
+from pymrecon.core.crush import crush_energy_j
 from pymrecon.core.impact import ImpactStatus
 from pymrecon.crash import Crash, collide
 from pymrecon.errors import InputError
@@ -25,7 +26,7 @@ from pymrecon.forward import (
     rest_markers,
     run_forward,
 )
-from pymrecon.scenario import RestEvidence, Scenario
+from pymrecon.scenario import VEHICLE_KEYS, RestEvidence, Scenario
 from pymrecon.search.genes import GeneSpace
 
 #: Fitness of a non-physical candidate, mm (10 km: worse than any rest error in a scene),
@@ -74,20 +75,60 @@ class ReconstructionProblem:
         s = self.scenario
         return run_forward(s.vehicles, pre, impact, s.scene, s.simulation)
 
-    def score(self, result: ForwardResult) -> float:
+    def score(self, result: ForwardResult, vector: Sequence[float]) -> float:
+        """The fitness (mm) of a candidate's forward result."""
         if not result.feasible or result.motion is None or result.markers_rest_m is None:
             return PENALTY_MM * (1.0 + infeasibility(result.crash))
-        return self.score_rest(result.markers_rest_m, result.motion.time_limit_reached)
+        return self.score_rest(
+            result.markers_rest_m,
+            result.motion.time_limit_reached,
+            result.crash.energy_dissipated_j,
+            vector,
+        )
 
-    def score_rest(self, markers: np.ndarray, time_limit_reached: bool) -> float:
-        """The paper's fitness of simulated rest markers (mm); a run that was still moving at
-        the time limit is penalised, its positions are not rest positions."""
-        fitness = float(np.sqrt(np.sum(marker_errors_mm(markers, self.evidence) ** 2)))
+    def score_rest(
+        self,
+        markers: np.ndarray,
+        time_limit_reached: bool,
+        dissipated_j: float,
+        vector: Sequence[float],
+    ) -> float:
+        """The paper's fitness of simulated rest markers (mm), with the crush-energy term
+        when the scenario has crush evidence; a run still moving at the time limit is
+        penalised, its positions are not rest positions."""
+        rest = float(np.sqrt(np.sum(marker_errors_mm(markers, self.evidence) ** 2)))
+        energy = self.energy_term_mm(dissipated_j, vector)
+        fitness = math.hypot(rest, energy) if energy else rest
         return PENALTY_MM + fitness if time_limit_reached else fitness
+
+    def crush_energies_j(self, vector: Sequence[float]) -> tuple[float, float] | None:
+        """Each vehicle's CRASH3 crush energy (J) with the candidate's stiffness, or None."""
+        crush = self.scenario.crush
+        if crush is None:
+            return None
+        values = self.space.values(vector)
+        return tuple(  # type: ignore[return-value]
+            crush_energy_j(
+                c.depths_m,
+                c.width_m,
+                values[f"{key}.stiffness_a_npm"],
+                values[f"{key}.stiffness_b_npm2"],
+            )
+            for key, c in zip(VEHICLE_KEYS, crush, strict=True)
+        )
+
+    def energy_term_mm(self, dissipated_j: float, vector: Sequence[float]) -> float:
+        """weight (mm/kJ) x |impact energy - crush energy of both vehicles| (kJ); 0 without
+        crush evidence."""
+        energies = self.crush_energies_j(vector)
+        if energies is None:
+            return 0.0
+        mismatch_kj = abs(dissipated_j - sum(energies)) / 1000.0
+        return self.scenario.crush_weight_mm_per_kj * mismatch_kj
 
     def evaluate(self, vector: Sequence[float]) -> float:
         """Fitness of one candidate, mm."""
-        return self.score(self.forward(vector))
+        return self.score(self.forward(vector), vector)
 
     def evaluate_each(self, vectors: Sequence[Sequence[float]]) -> list[float]:
         """Fitness of candidates one by one (the one-candidate path)."""
@@ -114,5 +155,7 @@ class ReconstructionProblem:
         out = [PENALTY_MM * (1.0 + infeasibility(c)) for c in crashes]
         for i, rest in zip(physical, rests, strict=True):
             markers = rest_markers(s.vehicles, rest.rest_position_m, rest.rest_heading_rad)
-            out[i] = self.score_rest(markers, rest.time_limit_reached)
+            out[i] = self.score_rest(
+                markers, rest.time_limit_reached, crashes[i].energy_dissipated_j, vectors[i]
+            )
         return out

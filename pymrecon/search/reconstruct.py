@@ -222,7 +222,7 @@ def _solution(problem: ReconstructionProblem, vector: list[float]) -> Solution:
         values=problem.space.values(vector),
         impact=impact,
         forward=forward,
-        fitness_mm=problem.score(forward),
+        fitness_mm=problem.score(forward, vector),
     )
 
 
