@@ -25,14 +25,13 @@ from pymrecon.core import tyres
 from pymrecon.scenario import Scene, SimulationSettings
 from pymrecon.simulation import (
     BATCH_READ,
-    COLLISION_SLOP_M,
     READ_FIELDS,
-    VEHICLE_COLLISION_TYPE,
     BodyStart,
     InitialContact,
+    MotionConstants,
+    add_vehicle,
     advance,
-    aero_of,
-    yaw_rest_threshold,
+    new_space,
 )
 
 Vec = NDArray[np.float64]
@@ -91,48 +90,26 @@ def simulate_many(
         + CELL_SPACING_M
         + np.array([[(c % cols) * CELL_SPACING_M, (c // cols) * CELL_SPACING_M] for c in range(k)])
     )
-    space = pymunk.Space()
-    space.collision_slop = COLLISION_SLOP_M
+    space = new_space()
     index_of: dict[pymunk.Shape, int] = {}
     bodies: list[tuple[pymunk.Body, pymunk.Shape]] = []
     starts = [s for pair in candidates for s in pair]
     for i, start in enumerate(starts):
         c = i // 2
-        vehicle = start.vehicle
-        body = pymunk.Body(vehicle.mass_kg, vehicle.yaw_inertia_kgm2)
-        body.position = (
-            float(start.position_m[0] + offsets[c, 0]),
-            float(start.position_m[1] + offsets[c, 1]),
+        body, shape = add_vehicle(
+            space,
+            start,
+            (offsets[c, 0], offsets[c, 1]),
+            contact_restitution[c],
+            contact_friction[c],
         )
-        body.angle = float(start.heading_rad)
-        body.velocity = (float(start.velocity_mps[0]), float(start.velocity_mps[1]))
-        body.angular_velocity = float(start.yaw_rate_radps)
-        shape = pymunk.Poly(body, [tuple(p) for p in vehicle.outline_local().tolist()])
-        shape.elasticity = float(contact_restitution[c])
-        shape.friction = float(contact_friction[c])
-        shape.collision_type = VEHICLE_COLLISION_TYPE
         bit = 1 << (c % 32)
         shape.filter = pymunk.ShapeFilter(categories=bit, mask=bit)
-        space.add(body, shape)
         index_of[shape] = i
         bodies.append((body, shape))
     contact = _CandidateContact([(2 * c, 2 * c + 1) for c in range(k)], index_of)
-    space.on_collision(
-        VEHICLE_COLLISION_TYPE,
-        VEHICLE_COLLISION_TYPE,
-        begin=contact.begin,
-        separate=contact.separate,
-    )
-
-    vehicles = [s.vehicle for s in starts]
-    mass = np.array([v.mass_kg for v in vehicles])
-    inertia = np.array([v.yaw_inertia_kgm2 for v in vehicles])
-    wheels = np.stack([v.wheels_local() for v in vehicles])
-    friction = scene.mu * mass * scene.g_mps2 / 4.0
-    cap_mass = tyres.wheel_cap_mass(mass, inertia, wheels)
-    aero = np.array([aero_of(s, scene) for s in starts])
-    speed_thr = np.full(len(starts), scene.mu * scene.g_mps2 * dt)
-    yaw_thr = np.array([yaw_rest_threshold(v, scene, dt) for v in vehicles])
+    contact.attach(space)
+    constants = MotionConstants.of(starts, scene, dt)
 
     id_to_index = {body.id: i for i, (body, _) in enumerate(bodies)}
     rest_pos = np.zeros((len(starts), 2))
@@ -154,13 +131,12 @@ def simulate_many(
             cand = order // 2
             present = np.zeros(k, dtype=bool)
             present[cand] = True
-            rows = (wheels[order], friction[order], cap_mass[order], aero[order])
-            thresholds = (speed_thr[order], yaw_thr[order])
+            rows = constants.rows(order)
             out = np.zeros((n, 6))
             write.set_float_buf(out)
             reorder = False
         state = np.frombuffer(read.float_buf(), dtype=float).reshape(n, 6)[:, BATCH_READ]
-        rest = tyres.at_rest(state[:, 3:5], state[:, 5], *thresholds)
+        rest = tyres.at_rest(state[:, 3:5], state[:, 5], rows.speed_threshold, rows.yaw_threshold)
         if step >= max_steps or rest.any():
             moving = np.zeros(k, dtype=bool)
             moving[cand[~rest]] = True
@@ -181,7 +157,14 @@ def simulate_many(
                 reorder = True
                 continue  # read the remaining bodies again, in their new order
         force, torque = tyres.chassis_forces(
-            state[:, 2], state[:, 3:5], state[:, 5], *rows[:3], rows[3], dt
+            state[:, 2],
+            state[:, 3:5],
+            state[:, 5],
+            rows.wheels,
+            rows.wheel_friction,
+            rows.cap_mass,
+            rows.aero,
+            dt,
         )
         advance(space, write, out, state, rest, force, torque, contact, step, dt)
         step += 1

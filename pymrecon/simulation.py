@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import pymunk
@@ -147,9 +147,82 @@ class InitialContact:
         if not arbiter.is_removal:  # also called when the space is freed
             self.pending.discard(self._key(arbiter))
 
+    def attach(self, space: pymunk.Space) -> None:
+        """Handle vehicle-vehicle contacts of ``space`` (begin and separate only)."""
+        space.on_collision(
+            VEHICLE_COLLISION_TYPE,
+            VEHICLE_COLLISION_TYPE,
+            begin=self.begin,
+            separate=self.separate,
+        )
+
     def after_first_step(self) -> None:
         """Pairs that did not touch in the first step are free from the start."""
         self.pending &= self.touched
+
+
+def new_space() -> pymunk.Space:
+    """A space for vehicles in plan view: no gravity, a contact slop of 0.1 mm."""
+    space = pymunk.Space()
+    space.collision_slop = COLLISION_SLOP_M
+    space.gravity = (0.0, 0.0)
+    return space
+
+
+def add_vehicle(
+    space: pymunk.Space,
+    start: BodyStart,
+    offset: tuple[float, float],
+    restitution: float,
+    friction: float,
+) -> tuple[pymunk.Body, pymunk.Shape]:
+    """A vehicle's polygon body (explicit mass and moment, a massless shape) at its start
+    state, placed ``offset`` metres away."""
+    vehicle = start.vehicle
+    body = pymunk.Body(vehicle.mass_kg, vehicle.yaw_inertia_kgm2)
+    body.position = (
+        float(start.position_m[0] + offset[0]),
+        float(start.position_m[1] + offset[1]),
+    )
+    body.angle = float(start.heading_rad)
+    body.velocity = (float(start.velocity_mps[0]), float(start.velocity_mps[1]))
+    body.angular_velocity = float(start.yaw_rate_radps)
+    shape = pymunk.Poly(body, [tuple(p) for p in vehicle.outline_local().tolist()])
+    shape.elasticity = float(restitution)
+    shape.friction = float(friction)
+    shape.collision_type = VEHICLE_COLLISION_TYPE
+    space.add(body, shape)
+    return body, shape
+
+
+@dataclass(frozen=True)
+class MotionConstants:
+    """Per-body constants of the tyre and aero kernel and of the rest test (arrays of N)."""
+
+    wheels: NDArray[np.float64]
+    wheel_friction: NDArray[np.float64]
+    cap_mass: NDArray[np.float64]
+    aero: NDArray[np.float64]
+    speed_threshold: NDArray[np.float64]
+    yaw_threshold: NDArray[np.float64]
+
+    @classmethod
+    def of(cls, starts: Sequence[BodyStart], scene: Scene, dt: float) -> MotionConstants:
+        vehicles = [s.vehicle for s in starts]
+        mass = np.array([v.mass_kg for v in vehicles])
+        wheels = np.stack([v.wheels_local() for v in vehicles])
+        return cls(
+            wheels=wheels,
+            wheel_friction=scene.mu * mass * scene.g_mps2 / 4.0,
+            cap_mass=tyres.wheel_cap_mass(mass, [v.yaw_inertia_kgm2 for v in vehicles], wheels),
+            aero=np.array([aero_of(s, scene) for s in starts]),
+            speed_threshold=np.full(len(starts), scene.mu * scene.g_mps2 * dt),
+            yaw_threshold=np.array([yaw_rest_threshold(v, scene, dt) for v in vehicles]),
+        )
+
+    def rows(self, order: NDArray[np.intp]) -> MotionConstants:
+        """The constants of the bodies ``order``, in that order."""
+        return MotionConstants(*(getattr(self, f.name)[order] for f in fields(self)))
 
 
 def simulate_motion(
@@ -164,39 +237,14 @@ def simulate_motion(
     """Simulate the bodies from their post-impact states until all rest or time runs out."""
     n = len(starts)
     dt = settings.dt_s
-    space = pymunk.Space()
-    space.collision_slop = COLLISION_SLOP_M
-    space.gravity = (0.0, 0.0)
+    space = new_space()
     index_of: dict[pymunk.Shape, int] = {}
     for i, start in enumerate(starts):
-        vehicle = start.vehicle
-        body = pymunk.Body(vehicle.mass_kg, vehicle.yaw_inertia_kgm2)
-        body.position = (float(start.position_m[0]), float(start.position_m[1]))
-        body.angle = float(start.heading_rad)
-        body.velocity = (float(start.velocity_mps[0]), float(start.velocity_mps[1]))
-        body.angular_velocity = float(start.yaw_rate_radps)
-        shape = pymunk.Poly(body, [tuple(p) for p in vehicle.outline_local().tolist()])
-        shape.elasticity = contact_restitution
-        shape.friction = contact_friction
-        shape.collision_type = VEHICLE_COLLISION_TYPE
-        space.add(body, shape)
+        _, shape = add_vehicle(space, start, (0.0, 0.0), contact_restitution, contact_friction)
         index_of[shape] = i
     contact = InitialContact(crash_pairs, index_of)
-    space.on_collision(
-        VEHICLE_COLLISION_TYPE,
-        VEHICLE_COLLISION_TYPE,
-        begin=contact.begin,
-        separate=contact.separate,
-    )
-
-    vehicles = [s.vehicle for s in starts]
-    mass = np.array([v.mass_kg for v in vehicles])
-    wheels = np.stack([v.wheels_local() for v in vehicles])
-    wheel_friction = scene.mu * mass * scene.g_mps2 / 4.0
-    cap_mass = tyres.wheel_cap_mass(mass, [v.yaw_inertia_kgm2 for v in vehicles], wheels)
-    aero = np.array([aero_of(s, scene) for s in starts])
-    speed_threshold = np.full(n, scene.mu * scene.g_mps2 * dt)
-    yaw_threshold = np.array([yaw_rest_threshold(v, scene, dt) for v in vehicles])
+    contact.attach(space)
+    c = MotionConstants.of(starts, scene, dt)
 
     read, write = batch.Buffer(), batch.Buffer()
     out = np.zeros((n, 6))
@@ -212,7 +260,7 @@ def simulate_motion(
         read.clear()
         batch.get_space_bodies(space, READ_FIELDS, read)
         state[:] = np.frombuffer(read.float_buf(), dtype=float).reshape(n, 6)[:, BATCH_READ]
-        rest = tyres.at_rest(state[:, 3:5], state[:, 5], speed_threshold, yaw_threshold)
+        rest = tyres.at_rest(state[:, 3:5], state[:, 5], c.speed_threshold, c.yaw_threshold)
         newly = rest & np.isnan(stop_time)
         stop_time[newly] = step * dt
         stop_time[~rest] = np.nan
@@ -222,7 +270,14 @@ def simulate_motion(
         if rest.all() or step >= max_steps:
             break
         force, torque = tyres.chassis_forces(
-            state[:, 2], state[:, 3:5], state[:, 5], wheels, wheel_friction, cap_mass, aero, dt
+            state[:, 2],
+            state[:, 3:5],
+            state[:, 5],
+            c.wheels,
+            c.wheel_friction,
+            c.cap_mass,
+            c.aero,
+            dt,
         )
         advance(space, write, out, state, rest, force, torque, contact, step, dt)
         step += 1
