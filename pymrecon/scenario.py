@@ -8,7 +8,7 @@ scenario built in Python is checked exactly like one read from a file.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Literal
 
 from pymrecon.errors import InputError
@@ -222,9 +222,3 @@ class Scenario:
     name: str = ""
     description: str = ""
     source: str | None = None
-
-    def with_pre_impact(self, pre_impact: PreImpact) -> Scenario:
-        return replace(self, pre_impact=pre_impact)
-
-    def with_evidence(self, evidence: tuple[RestEvidence, RestEvidence]) -> Scenario:
-        return replace(self, evidence=evidence)

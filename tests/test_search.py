@@ -281,3 +281,25 @@ def test_scenario_script_builds_a_case_whose_truth_reproduces_its_evidence():
         scenario, SearchSettings(population=6, generations=1, elite=1, refine_evaluations=0)
     )
     assert result.evaluations <= 6 + 5 and result.best.fitness_mm < PENALTY_MM
+
+
+def test_rank_sus_selection_gives_each_rank_its_expected_share():
+    """Stochastic universal sampling: every rank gets floor or ceil of its expected count."""
+    import math as _math
+
+    from pymrecon.search.ga import Individual, select_rank_sus
+
+    population = []
+    for i, f in enumerate([5.0, 1.0, 3.0, 2.0, 4.0, 6.0]):
+        ind = Individual([float(i)])
+        ind.fitness.values = (f,)
+        population.append(ind)
+    k = 60
+    chosen = select_rank_sus(population, k, random.Random(4))
+    assert len(chosen) == k
+    weights = [1 / _math.sqrt(r + 1) for r in range(6)]
+    by_fitness = sorted(population, key=lambda ind: ind.fitness.values[0])
+    for rank, ind in enumerate(by_fitness):
+        expected = k * weights[rank] / sum(weights)
+        count = sum(c is ind for c in chosen)
+        assert _math.floor(expected) <= count <= _math.ceil(expected)
