@@ -1,11 +1,11 @@
 """Many post-impact simulations in one Pymunk space (a whole generation at once).
 
 Each candidate's pair of vehicles is placed on its own cell of a grid far apart, and its
-shapes only collide with shapes of the same candidate (collision filters, and a contact
-callback that refuses any other pair), so candidates never touch each other. Every step
-reads all bodies with ``pymunk.batch``, computes all wheel forces with one numpy call
-(pymrecon.core.tyres) and writes them back. A candidate whose vehicles are both at rest
-leaves the space and the work. Results agree with :func:`pymrecon.simulation.simulate_motion`
+shapes only collide with shapes of the same candidate (collision filters), so candidates
+never touch each other. Every step reads all bodies with ``pymunk.batch``, computes every
+wheel force and every pair's gap in one call of the compiled kernel
+(pymrecon.core.kernel) and writes the forces back. A candidate whose vehicles are both at
+rest leaves the space and the work. Results agree with :func:`pymrecon.simulation.simulate_motion`
 to rounding, and do not depend on which other candidates share the space
 (tests/test_batch.py).
 """
@@ -21,16 +21,14 @@ import pymunk
 import pymunk.batch as batch
 from numpy.typing import NDArray
 
-from pymrecon.core import tyres
 from pymrecon.scenario import Scene, SimulationSettings
 from pymrecon.simulation import (
     BATCH_READ,
-    READ_FIELDS,
     BodyStart,
-    InitialContact,
     MotionConstants,
+    Stepper,
+    VehiclePairs,
     add_vehicle,
-    advance,
     new_space,
 )
 
@@ -45,8 +43,6 @@ CELL_SPACING_M = 2000.0
 GRID_ORIGIN_M = 2.0**20
 _CELLS_PER_ROW = int((2.0**20 - 2 * CELL_SPACING_M) // CELL_SPACING_M)
 
-_READ = READ_FIELDS | batch.BodyFields.BODY_ID
-
 
 @dataclass(frozen=True)
 class BatchRest:
@@ -56,17 +52,6 @@ class BatchRest:
     rest_heading_rad: Vec  #: (2,)
     end_time_s: float
     time_limit_reached: bool
-
-
-class _CandidateContact(InitialContact):
-    """Crash contacts ignored until first separation; contacts across candidates refused."""
-
-    def begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
-        a, b = (self.index_of[s] for s in arbiter.shapes)
-        if a // 2 != b // 2:
-            arbiter.process_collision = False
-            return
-        super().begin(arbiter, space, data)
 
 
 def simulate_many(
@@ -91,7 +76,6 @@ def simulate_many(
         + np.array([[(c % cols) * CELL_SPACING_M, (c // cols) * CELL_SPACING_M] for c in range(k)])
     )
     space = new_space()
-    index_of: dict[pymunk.Shape, int] = {}
     bodies: list[tuple[pymunk.Body, pymunk.Shape]] = []
     starts = [s for pair in candidates for s in pair]
     for i, start in enumerate(starts):
@@ -105,10 +89,8 @@ def simulate_many(
         )
         bit = 1 << (c % 32)
         shape.filter = pymunk.ShapeFilter(categories=bit, mask=bit)
-        index_of[shape] = i
         bodies.append((body, shape))
-    contact = _CandidateContact([(2 * c, 2 * c + 1) for c in range(k)], index_of)
-    contact.attach(space)
+    pairs = VehiclePairs(space, bodies, [(2 * c, 2 * c + 1) for c in range(k)], held=True)
     constants = MotionConstants.of(starts, scene, dt)
 
     id_to_index = {body.id: i for i, (body, _) in enumerate(bodies)}
@@ -118,55 +100,37 @@ def simulate_many(
     limit_hit = np.zeros(k, dtype=bool)
     max_steps = math.ceil(settings.time_limit_s / dt - 1e-9)
 
-    read, write = batch.Buffer(), batch.Buffer()
-    reorder = True
+    id_buffer = batch.Buffer()
+    stepper: Stepper | None = None
     step = 0
     while True:
-        read.clear()
-        batch.get_space_bodies(space, _READ, read)
-        if reorder:  # first step, or bodies left: Chipmunk reorders its body array
-            ids = np.frombuffer(read.int_buf(), dtype=np.uintp)
+        if stepper is None:  # first step, or bodies left: Chipmunk reorders its body array
+            id_buffer.clear()
+            batch.get_space_bodies(space, batch.BodyFields.BODY_ID, id_buffer)
+            ids = np.frombuffer(id_buffer.int_buf(), dtype=np.uintp)
             order = np.array([id_to_index[int(b)] for b in ids], dtype=np.intp)
-            n = len(order)
             cand = order // 2
-            present = np.zeros(k, dtype=bool)
-            present[cand] = True
-            rows = constants.rows(order)
-            out = np.zeros((n, 6))
-            write.set_float_buf(out)
-            reorder = False
-        state = np.frombuffer(read.float_buf(), dtype=float).reshape(n, 6)[:, BATCH_READ]
-        rest = tyres.at_rest(state[:, 3:5], state[:, 5], rows.speed_threshold, rows.yaw_threshold)
-        if step >= max_steps or rest.any():
-            moving = np.zeros(k, dtype=bool)
-            moving[cand[~rest]] = True
+            stepper = Stepper(pairs, constants, dt, order, cand, k)
+        raw = stepper.state()
+        if stepper.forces(raw) or step >= max_steps:
+            moving = stepper.moving  # -1: candidate gone, 0: at rest, else still moving
             if step >= max_steps:
-                limit_hit[present & moving] = True
-                done = present
+                limit_hit[moving > 0] = True
+                done = moving >= 0
             else:
-                done = present & ~moving
-            if done.any():  # both vehicles of these candidates rest: record, remove
-                finished = np.flatnonzero(done[cand])
-                rest_pos[order[finished]] = state[finished, 0:2] - offsets[cand[finished]]
-                rest_heading[order[finished]] = state[finished, 2]
-                end_time[done] = step * dt
-                for r in finished:
-                    space.remove(*bodies[order[r]])
-                if len(finished) == n:
-                    break
-                reorder = True
-                continue  # read the remaining bodies again, in their new order
-        force, torque = tyres.chassis_forces(
-            state[:, 2],
-            state[:, 3:5],
-            state[:, 5],
-            rows.wheels,
-            rows.wheel_friction,
-            rows.cap_mass,
-            rows.aero,
-            dt,
-        )
-        advance(space, write, out, state, rest, force, torque, contact, step, dt)
+                done = moving == 0
+            # both vehicles of these candidates rest: record, remove
+            finished = np.flatnonzero(done[cand])
+            state = raw[finished][:, BATCH_READ]
+            rest_pos[order[finished]] = state[:, 0:2] - offsets[cand[finished]]
+            rest_heading[order[finished]] = state[:, 2]
+            end_time[done] = step * dt
+            pairs.remove(order[finished].tolist())
+            if len(finished) == len(order):
+                break
+            stepper = None
+            continue  # read the remaining bodies again, in their new order
+        stepper.advance(step)
         step += 1
 
     return [

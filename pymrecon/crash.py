@@ -10,6 +10,7 @@ frame. No pymunk, deap or matplotlib here.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,7 +18,7 @@ from numpy.typing import NDArray
 
 from pymrecon.core.frames import rotate
 from pymrecon.core.impact import IMPACT_STATUS_TEXT, ImpactSolution, ImpactStatus, solve_impact
-from pymrecon.scenario import ImpactModel, PreImpact, VehicleState
+from pymrecon.scenario import ImpactModel, PreImpact
 from pymrecon.units import deg_to_rad, kmh_to_mps
 from pymrecon.vehicle import Vehicle
 
@@ -79,85 +80,98 @@ class Crash:
         return (self.a, self.b)
 
 
-def velocity_from_state(state: VehicleState) -> tuple[Vec, float]:
-    """Global CM velocity (m/s) and yaw rate (rad/s) of a pre-impact state."""
-    direction = deg_to_rad(state.heading_deg + state.sideslip_deg)
-    speed = kmh_to_mps(state.speed_kmh)
-    return np.array([speed * math.cos(direction), speed * math.sin(direction)]), deg_to_rad(
-        state.yaw_rate_degps
-    )
-
-
 def collide(vehicles: tuple[Vehicle, Vehicle], pre: PreImpact, impact: ImpactModel) -> Crash:
     """Place both vehicles at the collision place and apply the analytic impulse."""
-    place = np.asarray(pre.collision_place_m, dtype=float)
+    return collide_many(vehicles, [pre], [impact])[0]
+
+
+def collide_many(
+    vehicles: tuple[Vehicle, Vehicle],
+    pres: Sequence[PreImpact],
+    impacts: Sequence[ImpactModel],
+) -> list[Crash]:
+    """:func:`collide` for many candidates at once: one numpy pass over all of them, and
+    each candidate's crash the same whatever else is in the call."""
+    k = len(pres)
+    if k == 0:
+        return []
+    place = np.array([p.collision_place_m for p in pres], dtype=float)  # (K, 2)
     positions, headings, normals, velocities, yaw_rates = [], [], [], [], []
-    for vehicle, state in zip(vehicles, pre.states(), strict=True):
-        heading = deg_to_rad(state.heading_deg)
-        part, normal = vehicle.part_point(state.part_m)
+    for index, vehicle in enumerate(vehicles):
+        states = [p.states()[index] for p in pres]
+        heading_deg = np.array([st.heading_deg for st in states])
+        heading = np.radians(heading_deg)
+        part, normal = vehicle.part_point(np.array([st.part_m for st in states]))
         positions.append(place - rotate(part, heading))
         headings.append(heading)
         normals.append(rotate(normal, heading))
-        v, w = velocity_from_state(state)
-        velocities.append(v)
-        yaw_rates.append(w)
+        direction = np.radians(heading_deg + np.array([st.sideslip_deg for st in states]))
+        speed = kmh_to_mps(np.array([st.speed_kmh for st in states]))
+        velocities.append(np.stack((speed * np.cos(direction), speed * np.sin(direction)), -1))
+        yaw_rates.append(np.radians(np.array([st.yaw_rate_degps for st in states])))
 
-    if impact.contact_normal == "A":
-        normal = normals[0]
-    elif impact.contact_normal == "B":
-        normal = -normals[1]
-    else:
-        angle = deg_to_rad(float(impact.contact_normal))
-        normal = np.array([math.cos(angle), math.sin(angle)])
-    phi = math.atan2(normal[1], normal[0])
+    normal = np.empty((k, 2))
+    for i, impact in enumerate(impacts):
+        if impact.contact_normal == "A":
+            normal[i] = normals[0][i]
+        elif impact.contact_normal == "B":
+            normal[i] = -normals[1][i]
+        else:
+            angle = deg_to_rad(float(impact.contact_normal))
+            normal[i] = (math.cos(angle), math.sin(angle))
+    phi = np.arctan2(normal[:, 1], normal[:, 0])
 
     cm = [rotate(p - place, -phi) for p in positions]
     vel = [rotate(v, -phi) for v in velocities]
-    ma, mb = vehicles[0].mass_kg, vehicles[1].mass_kg
-    ja, jb = vehicles[0].yaw_inertia_kgm2, vehicles[1].yaw_inertia_kgm2
+    restitution = np.array([i.restitution for i in impacts])
+    impulse_ratio = np.array([i.impulse_ratio for i in impacts])
     sol = solve_impact(
-        ma,
-        ja,
+        vehicles[0].mass_kg,
+        vehicles[0].yaw_inertia_kgm2,
         cm[0],
         vel[0],
         yaw_rates[0],
-        mb,
-        jb,
+        vehicles[1].mass_kg,
+        vehicles[1].yaw_inertia_kgm2,
         cm[1],
         vel[1],
         yaw_rates[1],
-        impact.restitution,
-        impact.impulse_ratio,
+        restitution,
+        impulse_ratio,
     )
-    status = ImpactStatus(int(sol.status))
-    if not (cm[0][0] < 0 < cm[1][0]):  # checked first: the frame itself is then meaningless
-        status = ImpactStatus.GEOMETRY
-    after = (sol.velocity_a, sol.velocity_b) if status == ImpactStatus.OK else tuple(vel)
-    after_w = (
-        (float(sol.yaw_rate_a), float(sol.yaw_rate_b))
-        if status == ImpactStatus.OK
-        else tuple(yaw_rates)
-    )
-
-    crashes = [
-        VehicleCrash(
-            position_m=positions[i],
-            heading_rad=headings[i],
-            part_point_m=place.copy(),
-            velocity_before_mps=velocities[i],
-            yaw_rate_before_radps=float(yaw_rates[i]),
-            velocity_after_mps=rotate(after[i], phi),
-            yaw_rate_after_radps=float(after_w[i]),
-        )
-        for i in range(2)
+    # the geometry is checked first: the collision frame itself is then meaningless
+    status = np.where((cm[0][:, 0] < 0) & (0 < cm[1][:, 0]), sol.status, int(ImpactStatus.GEOMETRY))
+    ok = status == ImpactStatus.OK
+    after = [
+        rotate(np.where(ok[:, None], v2, v1), phi)
+        for v2, v1 in ((sol.velocity_a, vel[0]), (sol.velocity_b, vel[1]))
     ]
-    return Crash(
-        a=crashes[0],
-        b=crashes[1],
-        collision_place_m=place,
-        normal_angle_rad=phi,
-        solution=sol,
-        status=status,
-        restitution=impact.restitution,
-        impulse_ratio=impact.impulse_ratio,
-    )
+    after_w = [
+        np.where(ok, sol.yaw_rate_a, yaw_rates[0]),
+        np.where(ok, sol.yaw_rate_b, yaw_rates[1]),
+    ]
+
+    def vehicle_crash(v: int, i: int) -> VehicleCrash:
+        return VehicleCrash(
+            position_m=positions[v][i],
+            heading_rad=float(headings[v][i]),
+            part_point_m=place[i].copy(),
+            velocity_before_mps=velocities[v][i],
+            yaw_rate_before_radps=float(yaw_rates[v][i]),
+            velocity_after_mps=after[v][i],
+            yaw_rate_after_radps=float(after_w[v][i]),
+        )
+
+    return [
+        Crash(
+            a=vehicle_crash(0, i),
+            b=vehicle_crash(1, i),
+            collision_place_m=place[i],
+            normal_angle_rad=float(phi[i]),
+            solution=sol.take(i),
+            status=ImpactStatus(int(status[i])),
+            restitution=float(restitution[i]),
+            impulse_ratio=float(impulse_ratio[i]),
+        )
+        for i in range(k)
+    ]

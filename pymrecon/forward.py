@@ -63,12 +63,16 @@ class ForwardResult:
 
 
 def rest_markers(vehicles: tuple[Vehicle, Vehicle], positions: Vec, headings: Vec) -> Vec:
-    """Global positions of both vehicles' marker points (2 vehicles, 2 markers, 2)."""
+    """Global positions of both vehicles' marker points (..., 2 vehicles, 2 markers, 2)
+    from CM ``positions`` (..., 2, 2) and ``headings`` (..., 2)."""
+    positions = np.asarray(positions, dtype=float)
+    headings = np.asarray(headings, dtype=float)
     return np.stack(
         [
-            local_to_global(v.markers_local(), positions[i], headings[i])
+            local_to_global(v.markers_local(), positions[..., i, None, :], headings[..., i, None])
             for i, v in enumerate(vehicles)
-        ]
+        ],
+        axis=-3,
     )
 
 

@@ -13,14 +13,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import pymunk
 import pymunk.batch as batch
 from numpy.typing import NDArray
 
-from pymrecon.core import tyres
+from pymrecon.core import kernel, tyres
 from pymrecon.scenario import Scene, SimulationSettings
 from pymrecon.vehicle import Vehicle
 
@@ -28,6 +28,13 @@ Vec = NDArray[np.float64]
 
 #: Allowed penetration of Pymunk contacts, m (Pymunk's default 0.1 would be 10 cm).
 COLLISION_SLOP_M = 1e-4
+#: Gap (m) between the outlines of a crash pair at which its contact goes to Pymunk.
+RELEASE_GAP_M = 1e-6
+#: A pair's shapes join Pymunk's collision detection below this gap between the outlines
+#: (m, plus MAX_APPROACH_MPS x dt) and leave it above twice that.
+NEAR_GAP_M = 0.25
+#: Closing speed of two outlines that the near gap covers within one step, m/s.
+MAX_APPROACH_MPS = 150.0
 VEHICLE_COLLISION_TYPE = 1
 
 READ_FIELDS = (
@@ -36,12 +43,7 @@ READ_FIELDS = (
     | batch.BodyFields.VELOCITY
     | batch.BodyFields.ANGULAR_VELOCITY
 )
-WRITE_FIELDS = (
-    batch.BodyFields.VELOCITY
-    | batch.BodyFields.ANGULAR_VELOCITY
-    | batch.BodyFields.FORCE
-    | batch.BodyFields.TORQUE
-)
+WRITE_FIELDS = batch.BodyFields.FORCE | batch.BodyFields.TORQUE
 
 
 def _probe_batch_layout() -> tuple[NDArray[np.intp], NDArray[np.intp]]:
@@ -49,7 +51,7 @@ def _probe_batch_layout() -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     experimental and its order has changed between releases, 7.3 to 7.4).
 
     Returns ``read``, with raw[:, read] = (x, y, angle, vx, vy, omega), and ``write``, with
-    raw[:, write] = (vx, vy, omega, fx, fy, torque).
+    raw[:, write] = (fx, fy, torque).
     """
     space = pymunk.Space()
     body = pymunk.Body(1.0, 1.0)
@@ -62,24 +64,17 @@ def _probe_batch_layout() -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     batch.get_space_bodies(space, READ_FIELDS, buf)
     raw = np.frombuffer(buf.float_buf(), dtype=float).tolist()
     read = np.array([raw.index(v) for v in (11.0, 12.0, 13.0, 14.0, 15.0, 16.0)], dtype=np.intp)
-    values = np.array([21.0, 22.0, 23.0, 24.0, 25.0, 26.0])
+    values = np.array([21.0, 22.0, 23.0])
     out = batch.Buffer()
     out.set_float_buf(values)
     batch.set_space_bodies(space, WRITE_FIELDS, out)
-    got = [
-        body.velocity.x,
-        body.velocity.y,
-        body.angular_velocity,
-        body.force.x,
-        body.force.y,
-        body.torque,
-    ]
+    got = [body.force.x, body.force.y, body.torque]
     write = np.array([values.tolist().index(v) for v in got], dtype=np.intp)
     return read, write
 
 
 #: raw_read[:, BATCH_READ] is (x, y, angle, vx, vy, omega); raw_write[:, BATCH_WRITE] is
-#: (vx, vy, omega, fx, fy, torque).
+#: (fx, fy, torque).
 BATCH_READ, BATCH_WRITE = _probe_batch_layout()
 
 
@@ -117,48 +112,62 @@ class MotionResult:
     secondary_contact_times_s: tuple[float, ...]  #: start of each later vehicle contact
 
 
-class InitialContact:
-    """Ignores the crash contact of given body pairs until they first separate.
+class VehiclePairs:
+    """The bodies of a space that may touch, in pairs, and their shapes in Pymunk.
 
-    Refusing the contact in ``begin`` makes Chipmunk ignore it until the shapes separate,
-    with no per-step callback (no pre_solve handler is registered, on purpose).
+    At the instant of impact the anchored outlines overlap (the overlap stands for the
+    crush), and the analytic impulse is the crash: Pymunk must not resolve that contact
+    again. So a pair's crash contact is *held* until the step kernel finds the outlines
+    more than RELEASE_GAP_M apart. Any later contact is Pymunk's: the pair's shapes are in
+    the collision detection while the outlines are *near* (the kernel's gap test, which
+    never exceeds the true distance), so Pymunk sees every contact it would see with the
+    shapes always present, and pays for none of the others. The time each later contact
+    begins is recorded.
     """
 
-    def __init__(self, pairs: Sequence[tuple[int, int]], index_of: dict[pymunk.Shape, int]) -> None:
-        self.pending = {frozenset(p) for p in pairs}
-        self.touched: set[frozenset[int]] = set()
-        self.index_of = index_of
+    def __init__(
+        self,
+        space: pymunk.Space,
+        bodies: Sequence[tuple[pymunk.Body, pymunk.Shape]],
+        pairs: Sequence[tuple[int, int]],
+        held: bool,
+    ) -> None:
+        self.space = space
+        self.bodies = list(bodies)
+        self.partner = np.full(len(self.bodies), -1, dtype=np.intp)
+        for a, b in pairs:
+            self.partner[a], self.partner[b] = b, a
+        self.held = (self.partner >= 0) & held  #: crash contact still ignored
+        self.near = np.zeros(len(self.bodies), dtype=bool)  #: shape in collision detection
         self.secondary_times: list[float] = []
         self.time = 0.0
+        space.on_collision(VEHICLE_COLLISION_TYPE, VEHICLE_COLLISION_TYPE, begin=self._begin)
 
-    def _key(self, arbiter: pymunk.Arbiter) -> frozenset[int]:
-        a, b = arbiter.shapes
-        return frozenset((self.index_of[a], self.index_of[b]))
+    def _begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        self.secondary_times.append(self.time)
 
-    def begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
-        key = self._key(arbiter)
-        if key in self.pending:
-            arbiter.process_collision = False
-            self.touched.add(key)
-        else:
-            self.secondary_times.append(self.time)
+    def update(self, rows: Sequence[int], held: Sequence[bool], near: Sequence[bool]) -> None:
+        """New held and near flags of these bodies: shapes join or leave the space."""
+        for i, h, n in zip(rows, held, near, strict=True):
+            self.held[i] = h
+            if n != self.near[i]:
+                shape = self.bodies[i][1]
+                self.space.add(shape) if n else self.space.remove(shape)
+                self.near[i] = n
 
-    def separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
-        if not arbiter.is_removal:  # also called when the space is freed
-            self.pending.discard(self._key(arbiter))
+    def stop(self, rows: Sequence[int]) -> None:
+        """Hold these bodies still (they came to rest)."""
+        for i in rows:
+            body = self.bodies[i][0]
+            body.velocity = (0.0, 0.0)
+            body.angular_velocity = 0.0
 
-    def attach(self, space: pymunk.Space) -> None:
-        """Handle vehicle-vehicle contacts of ``space`` (begin and separate only)."""
-        space.on_collision(
-            VEHICLE_COLLISION_TYPE,
-            VEHICLE_COLLISION_TYPE,
-            begin=self.begin,
-            separate=self.separate,
-        )
-
-    def after_first_step(self) -> None:
-        """Pairs that did not touch in the first step are free from the start."""
-        self.pending &= self.touched
+    def remove(self, rows: Sequence[int]) -> None:
+        """Take these bodies, and their shapes if present, out of the space."""
+        for i in rows:
+            body, shape = self.bodies[i]
+            self.space.remove(body, shape) if self.near[i] else self.space.remove(body)
+            self.near[i] = False
 
 
 def new_space() -> pymunk.Space:
@@ -177,7 +186,8 @@ def add_vehicle(
     friction: float,
 ) -> tuple[pymunk.Body, pymunk.Shape]:
     """A vehicle's polygon body (explicit mass and moment, a massless shape) at its start
-    state, placed ``offset`` metres away."""
+    state, placed ``offset`` metres away. The body joins the space; its shape is added
+    when it may touch another (:class:`VehiclePairs`)."""
     vehicle = start.vehicle
     body = pymunk.Body(vehicle.mass_kg, vehicle.yaw_inertia_kgm2)
     body.position = (
@@ -191,7 +201,7 @@ def add_vehicle(
     shape.elasticity = float(restitution)
     shape.friction = float(friction)
     shape.collision_type = VEHICLE_COLLISION_TYPE
-    space.add(body, shape)
+    space.add(body)
     return body, shape
 
 
@@ -205,24 +215,140 @@ class MotionConstants:
     aero: NDArray[np.float64]
     speed_threshold: NDArray[np.float64]
     yaw_threshold: NDArray[np.float64]
+    outline_box: NDArray[np.float64]  #: (N, 4) outline centre x, y (body axes), half sizes
 
     @classmethod
     def of(cls, starts: Sequence[BodyStart], scene: Scene, dt: float) -> MotionConstants:
-        vehicles = [s.vehicle for s in starts]
+        distinct: dict[int, int] = {}  # a population repeats the same few vehicles
+        for s in starts:
+            distinct.setdefault(id(s.vehicle), len(distinct))
+        vehicles = list({id(s.vehicle): s.vehicle for s in starts}.values())
+        index = np.array([distinct[id(s.vehicle)] for s in starts], dtype=np.intp)
         mass = np.array([v.mass_kg for v in vehicles])
         wheels = np.stack([v.wheels_local() for v in vehicles])
         return cls(
-            wheels=wheels,
-            wheel_friction=scene.mu * mass * scene.g_mps2 / 4.0,
-            cap_mass=tyres.wheel_cap_mass(mass, [v.yaw_inertia_kgm2 for v in vehicles], wheels),
+            wheels=wheels[index],
+            wheel_friction=(scene.mu * mass * scene.g_mps2 / 4.0)[index],
+            cap_mass=tyres.wheel_cap_mass(mass, [v.yaw_inertia_kgm2 for v in vehicles], wheels)[
+                index
+            ],
             aero=np.array([aero_of(s, scene) for s in starts]),
             speed_threshold=np.full(len(starts), scene.mu * scene.g_mps2 * dt),
-            yaw_threshold=np.array([yaw_rest_threshold(v, scene, dt) for v in vehicles]),
+            yaw_threshold=np.array([yaw_rest_threshold(v, scene, dt) for v in vehicles])[index],
+            outline_box=np.array(
+                [
+                    (
+                        0.5 * (v.cm_to_front_m - v.cm_to_rear_m),
+                        0.0,
+                        0.5 * (v.cm_to_front_m + v.cm_to_rear_m),
+                        v.half_width_m,
+                    )
+                    for v in vehicles
+                ]
+            )[index],
         )
 
-    def rows(self, order: NDArray[np.intp]) -> MotionConstants:
-        """The constants of the bodies ``order``, in that order."""
-        return MotionConstants(*(getattr(self, f.name)[order] for f in fields(self)))
+    def packed(self, dt: float) -> NDArray[np.float64]:
+        """The (N, kernel.N_CONSTANTS) constants array of the step kernel."""
+        k = np.empty((len(self.wheel_friction), kernel.N_CONSTANTS))
+        k[:, kernel.WHEELS] = self.wheels.reshape(-1, 8)
+        k[:, kernel.WHEEL_FRICTION] = self.wheel_friction
+        k[:, kernel.CAP] = self.cap_mass / dt
+        k[:, kernel.AERO] = self.aero
+        k[:, kernel.SPEED_THRESHOLD] = self.speed_threshold
+        k[:, kernel.YAW_THRESHOLD] = self.yaw_threshold
+        k[:, kernel.BOX] = self.outline_box
+        return k
+
+
+class Stepper:
+    """Steps the bodies of a space: one ``pymunk.batch`` read of them all, one call of the
+    compiled kernel (rest test and wheel and aero forces of every body, the gap of every
+    pair), one write of the forces, one Pymunk step. Buffers and constants are laid out
+    once per body order.
+
+    Row r of the space's body array is body ``order[r]`` of ``pairs`` and ``constants``
+    (default: the order added) and belongs to candidate ``candidate[r]`` (default: all
+    to one).
+    """
+
+    def __init__(
+        self,
+        pairs: VehiclePairs,
+        constants: MotionConstants,
+        dt: float,
+        order: NDArray[np.intp] | None = None,
+        candidate: NDArray[np.intp] | None = None,
+        candidates: int = 1,
+    ) -> None:
+        order = np.arange(len(pairs.bodies)) if order is None else order
+        n = len(order)
+        self.pairs = pairs
+        self.dt = dt
+        self.order = order
+        self.read = batch.Buffer()
+        self.write = batch.Buffer()
+        self.out = np.zeros((n, 3))
+        self.write.set_float_buf(self.out)
+        self.rest = np.zeros(n, dtype=bool)  #: bodies at rest at the last :meth:`forces`
+        self.moving = np.zeros(candidates, dtype=np.intp)  #: moving bodies per candidate
+        self.candidate = np.zeros(n, dtype=np.intp) if candidate is None else candidate
+        self._constants = np.ascontiguousarray(constants.packed(dt)[order])
+        row_of = np.full(len(pairs.partner), -1, dtype=np.intp)
+        row_of[order] = np.arange(n)
+        partner = pairs.partner[order]
+        self._partner = np.where(partner >= 0, row_of[np.maximum(partner, 0)], -1)
+        self._held = pairs.held[order]
+        self._near = pairs.near[order]
+        near = NEAR_GAP_M + MAX_APPROACH_MPS * dt
+        self._gaps = np.array([RELEASE_GAP_M, near, 2.0 * near])
+        self._rows = np.empty(2 * n, dtype=np.intp)
+        self._counts = np.zeros(3, dtype=np.intp)
+        self._axes = np.empty((n, 2))
+
+    def state(self) -> NDArray[np.float64]:
+        """(N, 6) raw read of every body; columns BATCH_READ are x, y, angle, vx, vy, omega."""
+        self.read.clear()
+        batch.get_space_bodies(self.pairs.space, READ_FIELDS, self.read)
+        return np.frombuffer(self.read.float_buf(), dtype=float).reshape(-1, 6)
+
+    def forces(self, raw: NDArray[np.float64]) -> int:
+        """The forces of every body from its state ``raw``; bodies come to rest are held
+        still, pairs' shapes join or leave. Returns how many candidates have all bodies
+        at rest."""
+        counts = self._counts
+        kernel.step(
+            raw,
+            BATCH_READ,
+            self.out,
+            BATCH_WRITE,
+            self._constants,
+            self.candidate,
+            self.moving,
+            self.rest,
+            self._partner,
+            self._held,
+            self._near,
+            self._gaps,
+            self._rows,
+            counts,
+            self._axes,
+        )
+        stopped, changed = counts[kernel.STOPPED], counts[kernel.CHANGED]
+        if stopped:
+            self.pairs.stop(self.order[self._rows[:stopped]].tolist())
+        if changed:
+            rows = self._rows[stopped : stopped + changed]
+            self.pairs.update(
+                self.order[rows].tolist(), self._held[rows].tolist(), self._near[rows].tolist()
+            )
+        return int(counts[kernel.DONE])
+
+    def advance(self, step: int) -> None:
+        """Write the forces of :meth:`forces` and step the space."""
+        batch.set_space_bodies(self.pairs.space, WRITE_FIELDS, self.write)
+        self.pairs.time = step * self.dt
+        self.pairs.space.step(self.dt)
 
 
 def simulate_motion(
@@ -230,56 +356,44 @@ def simulate_motion(
     scene: Scene,
     settings: SimulationSettings,
     *,
-    crash_pairs: Sequence[tuple[int, int]] = ((0, 1),),
+    hold_crash_contact: bool = True,
     contact_restitution: float = 0.1,
     contact_friction: float = 0.3,
 ) -> MotionResult:
-    """Simulate the bodies from their post-impact states until all rest or time runs out."""
+    """Simulate one or two vehicles from their post-impact states until all rest or time
+    runs out. With ``hold_crash_contact`` the two vehicles' initial contact is the crash
+    (already applied) and ignored until they part; without, Pymunk resolves it."""
     n = len(starts)
+    if n not in (1, 2):
+        raise ValueError(f"simulate_motion takes one or two vehicles, not {n}")
     dt = settings.dt_s
     space = new_space()
-    index_of: dict[pymunk.Shape, int] = {}
-    for i, start in enumerate(starts):
-        _, shape = add_vehicle(space, start, (0.0, 0.0), contact_restitution, contact_friction)
-        index_of[shape] = i
-    contact = InitialContact(crash_pairs, index_of)
-    contact.attach(space)
-    c = MotionConstants.of(starts, scene, dt)
-
-    read, write = batch.Buffer(), batch.Buffer()
-    out = np.zeros((n, 6))
-    write.set_float_buf(out)
+    bodies = [
+        add_vehicle(space, start, (0.0, 0.0), contact_restitution, contact_friction)
+        for start in starts
+    ]
+    pairs = VehiclePairs(space, bodies, [(0, 1)] if n == 2 else [], hold_crash_contact)
+    stepper = Stepper(pairs, MotionConstants.of(starts, scene, dt), dt)
     stride = max(1, round(1.0 / (settings.frame_rate_hz * dt)))
     max_steps = math.ceil(settings.time_limit_s / dt - 1e-9)
     frames_t: list[float] = []
     frames: list[Vec] = []
     stop_time = np.full(n, np.nan)
     step = 0
-    state = np.empty((n, 6))
     while True:
-        read.clear()
-        batch.get_space_bodies(space, READ_FIELDS, read)
-        state[:] = np.frombuffer(read.float_buf(), dtype=float).reshape(n, 6)[:, BATCH_READ]
-        rest = tyres.at_rest(state[:, 3:5], state[:, 5], c.speed_threshold, c.yaw_threshold)
+        raw = stepper.state()  # bodies in the order added: the order of ``starts``
+        state = raw[:, BATCH_READ]
+        all_rest = stepper.forces(raw) == 1
+        rest = stepper.rest
         newly = rest & np.isnan(stop_time)
         stop_time[newly] = step * dt
         stop_time[~rest] = np.nan
-        if step % stride == 0 or rest.all() or step >= max_steps:
+        if step % stride == 0 or all_rest or step >= max_steps:
             frames_t.append(step * dt)
             frames.append(state[:, 0:3].copy())
-        if rest.all() or step >= max_steps:
+        if all_rest or step >= max_steps:
             break
-        force, torque = tyres.chassis_forces(
-            state[:, 2],
-            state[:, 3:5],
-            state[:, 5],
-            c.wheels,
-            c.wheel_friction,
-            c.cap_mass,
-            c.aero,
-            dt,
-        )
-        advance(space, write, out, state, rest, force, torque, contact, step, dt)
+        stepper.advance(step)
         step += 1
 
     poses = np.stack(frames)
@@ -288,40 +402,13 @@ def simulate_motion(
         rest_heading_rad=state[:, 2].copy(),
         stop_time_s=stop_time,
         end_time_s=step * dt,
-        time_limit_reached=not bool(rest.all()),
+        time_limit_reached=not all_rest,
         steps=step,
         trajectory=Trajectory(
             time_s=np.array(frames_t), position_m=poses[:, :, 0:2], heading_rad=poses[:, :, 2]
         ),
-        secondary_contact_times_s=tuple(contact.secondary_times),
+        secondary_contact_times_s=tuple(pairs.secondary_times),
     )
-
-
-def advance(
-    space: pymunk.Space,
-    write: batch.Buffer,
-    out: NDArray[np.float64],
-    state: NDArray[np.float64],
-    rest: NDArray[np.bool_],
-    force: NDArray[np.float64],
-    torque: NDArray[np.float64],
-    contact: InitialContact,
-    step: int,
-    dt: float,
-) -> None:
-    """Write every body's velocities and forces (resting bodies zeroed) and step the space.
-
-    ``out`` is the float array behind ``write``, rows in the space's body order.
-    """
-    out[:, BATCH_WRITE[0:3]] = state[:, 3:6]
-    out[:, BATCH_WRITE[3:5]] = force
-    out[:, BATCH_WRITE[5]] = torque
-    out[rest] = 0.0
-    batch.set_space_bodies(space, WRITE_FIELDS, write)
-    contact.time = step * dt
-    space.step(dt)
-    if step == 0:
-        contact.after_first_step()
 
 
 def yaw_rest_threshold(vehicle: Vehicle, scene: Scene, dt: float) -> float:

@@ -31,7 +31,7 @@ def slide(dt: float, speed: float = 20.0, heading: float = 0.5):
         speed * np.array([math.cos(heading), math.sin(heading)]),
         0.0,
     )
-    return simulate_motion([start], SCENE, SimulationSettings(dt_s=dt), crash_pairs=())
+    return simulate_motion([start], SCENE, SimulationSettings(dt_s=dt))
 
 
 def test_straight_locked_wheel_slide_stops_at_v2_over_2_mu_g():
@@ -54,7 +54,7 @@ def test_spin_in_place_decelerates_at_the_rate_friction_and_geometry_fix():
     )
     omega0 = 4.0
     start = BodyStart(car, np.zeros(2), 0.0, np.zeros(2), omega0)
-    m = simulate_motion([start], SCENE, SimulationSettings(dt_s=0.0005), crash_pairs=())
+    m = simulate_motion([start], SCENE, SimulationSettings(dt_s=0.0005))
     # paper equation (5), third line, for pure spin: each wheel slides perpendicular to its arm
     arms = np.hypot(car.wheels_local()[:, 0], car.wheels_local()[:, 1])
     alpha = SCENE.mu * SCENE.g_mps2 * arms.sum() / (4 * car.radius_of_gyration_m**2)
@@ -112,12 +112,12 @@ def test_crash_contact_is_not_resolved_twice_but_a_free_overlap_is():
         BodyStart(car, np.array([0.0, 0.0]), 0.0, np.zeros(2), 0.0),
         BodyStart(car, np.array([4.0, 0.3]), 0.2, np.zeros(2), 0.0),
     ]  # 0.4 m overlap
-    ignored = simulate_motion(starts, SCENE, SimulationSettings(), crash_pairs=((0, 1),))
+    ignored = simulate_motion(starts, SCENE, SimulationSettings(), hold_crash_contact=True)
     np.testing.assert_allclose(ignored.rest_position_m, [[0, 0], [4.0, 0.3]], atol=1e-12)
     moving = [
         replace(s, velocity_mps=np.array([0.5, 0.0]) * (1 - 2 * i)) for i, s in enumerate(starts)
     ]
-    resolved = simulate_motion(moving, SCENE, SimulationSettings(), crash_pairs=())
+    resolved = simulate_motion(moving, SCENE, SimulationSettings(), hold_crash_contact=False)
     assert resolved.secondary_contact_times_s  # Pymunk's solver took the contact
     assert resolved.rest_position_m[1, 0] - resolved.rest_position_m[0, 0] > 4.0
 
@@ -130,7 +130,11 @@ def test_secondary_impact_is_resolved_by_the_contact_solver():
         BodyStart(car, np.array([5.0, 0.0]), math.pi, np.array([-12.0, 0.0]), 0.0),
     ]
     m = simulate_motion(
-        starts, SCENE, SimulationSettings(dt_s=0.001), crash_pairs=(), contact_restitution=0.0
+        starts,
+        SCENE,
+        SimulationSettings(dt_s=0.001),
+        hold_crash_contact=False,
+        contact_restitution=0.0,
     )
     assert len(m.secondary_contact_times_s) >= 1
     gap = m.rest_position_m[1, 0] - m.rest_position_m[0, 0]
@@ -161,7 +165,6 @@ def test_time_limit_is_reported_honestly():
         [BodyStart(make_car(**NO_AERO), np.zeros(2), 0.0, np.array([20.0, 0.0]), 0.0)],
         SCENE,
         SimulationSettings(time_limit_s=1.0),
-        crash_pairs=(),
     )
     assert not m.time_limit_reached
     assert cut.time_limit_reached
@@ -235,5 +238,5 @@ def test_rotate_helper_consistency_with_pymunk_angle_convention():
     start = BodyStart(
         car, np.zeros(2), math.pi / 2, rotate(np.array([10.0, 0.0]), math.pi / 2), 0.0
     )
-    m = simulate_motion([start], SCENE, SimulationSettings(), crash_pairs=())
+    m = simulate_motion([start], SCENE, SimulationSettings())
     assert abs(m.rest_position_m[0, 0]) < 1e-6 and m.rest_position_m[0, 1] > 5

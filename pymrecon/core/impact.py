@@ -16,7 +16,7 @@ All functions broadcast over numpy arrays, so a whole population is solved in on
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from enum import IntEnum
 
 import numpy as np
@@ -87,6 +87,10 @@ class ImpactSolution:
     @property
     def feasible(self) -> NDArray[np.bool_]:
         return self.status == ImpactStatus.OK
+
+    def take(self, index: int) -> ImpactSolution:
+        """The solution of one candidate of a population (first axis)."""
+        return ImpactSolution(**{f.name: getattr(self, f.name)[index] for f in fields(self)})
 
 
 def kinetic_energy(

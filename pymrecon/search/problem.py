@@ -17,7 +17,7 @@ import numpy as np
 from pymrecon.batch import simulate_many
 from pymrecon.core.crush import crush_energy_j
 from pymrecon.core.impact import ImpactStatus
-from pymrecon.crash import Crash, collide
+from pymrecon.crash import Crash, collide_many
 from pymrecon.errors import InputError
 from pymrecon.forward import (
     ForwardResult,
@@ -139,11 +139,9 @@ class ReconstructionProblem:
         space (the unit of work sent to an executor); equal to :meth:`evaluate_each` to
         rounding."""
         s = self.scenario
-        crashes, impacts = [], []
-        for v in vectors:
-            pre, impact = self.space.decode(v)
-            crashes.append(collide(s.vehicles, pre, impact))
-            impacts.append(impact)
+        decoded = [self.space.decode(v) for v in vectors]
+        impacts = [impact for _, impact in decoded]
+        crashes = collide_many(s.vehicles, [pre for pre, _ in decoded], impacts)
         physical = [i for i, c in enumerate(crashes) if c.feasible]
         rests = simulate_many(
             [tuple(body_starts(s.vehicles, crashes[i])) for i in physical],  # type: ignore[misc]
@@ -153,8 +151,14 @@ class ReconstructionProblem:
             contact_friction=[impacts[i].secondary_friction for i in physical],
         )
         out = [PENALTY_MM * (1.0 + infeasibility(c)) for c in crashes]
-        for i, rest in zip(physical, rests, strict=True):
-            markers = rest_markers(s.vehicles, rest.rest_position_m, rest.rest_heading_rad)
+        if not rests:
+            return out
+        all_markers = rest_markers(
+            s.vehicles,
+            np.stack([r.rest_position_m for r in rests]),
+            np.stack([r.rest_heading_rad for r in rests]),
+        )
+        for i, rest, markers in zip(physical, rests, all_markers, strict=True):
             out[i] = self.score_rest(
                 markers, rest.time_limit_reached, crashes[i].energy_dissipated_j, vectors[i]
             )
