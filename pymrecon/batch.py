@@ -91,9 +91,10 @@ def simulate_many(
         shape.filter = pymunk.ShapeFilter(categories=bit, mask=bit)
         bodies.append((body, shape))
     pairs = VehiclePairs(space, bodies, [(2 * c, 2 * c + 1) for c in range(k)], held=True)
-    constants = MotionConstants.of(starts, scene, dt)
+    constants = MotionConstants.of(starts, scene, dt).packed(dt)
 
-    id_to_index = {body.id: i for i, (body, _) in enumerate(bodies)}
+    body_ids = np.array([body.id for body, _ in bodies], dtype=np.uintp)
+    by_id = np.argsort(body_ids)
     rest_pos = np.zeros((len(starts), 2))
     rest_heading = np.zeros(len(starts))
     end_time = np.zeros(k)
@@ -108,7 +109,7 @@ def simulate_many(
             id_buffer.clear()
             batch.get_space_bodies(space, batch.BodyFields.BODY_ID, id_buffer)
             ids = np.frombuffer(id_buffer.int_buf(), dtype=np.uintp)
-            order = np.array([id_to_index[int(b)] for b in ids], dtype=np.intp)
+            order = by_id[np.searchsorted(body_ids, ids, sorter=by_id)]
             cand = order // 2
             stepper = Stepper(pairs, constants, dt, order, cand, k)
         raw = stepper.state()

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
+from pymrecon.core.outline import FACES
 from pymrecon.errors import InputError
 from pymrecon.vehicle import Vehicle, check_finite
 
@@ -183,11 +184,13 @@ class SearchSpace:
 
 @dataclass(frozen=True)
 class CrushEvidence:
-    """Measured crush of one vehicle: depths (m) at equal spacing over the damage width, and
-    its CRASH3 stiffness A (N/m) and B (N/m^2) where known; unknown ones are search genes."""
+    """Measured crush of one vehicle: depths (m) at equal spacing over the damage width of
+    the damaged ``face`` (front, left, rear or right), and its CRASH3 stiffness A (N/m) and
+    B (N/m^2) where known; unknown ones are search genes."""
 
     depths_m: tuple[float, ...]
     width_m: float
+    face: str
     stiffness_a_npm: float | None = None
     stiffness_b_npm2: float | None = None
 
@@ -197,6 +200,8 @@ class CrushEvidence:
         for value in self.depths_m:
             check_finite("depths_m", value, nonneg=True)
         check_finite("width_m", self.width_m, positive=True)
+        if self.face not in FACES:
+            raise InputError("face", f"must be one of {', '.join(FACES)}, got {self.face!r}")
         if self.stiffness_a_npm is not None:
             check_finite("stiffness_a_npm", self.stiffness_a_npm, nonneg=True)
         if self.stiffness_b_npm2 is not None:
@@ -219,6 +224,9 @@ class Scenario:
     #: Weight of the energy term in the fitness: mm per kJ of mismatch between the energy
     #: the impact dissipates and the crush energy of both vehicles.
     crush_weight_mm_per_kj: float = 100.0
+    #: Weight of the force-balance term: mm per kN of difference between the two vehicles'
+    #: peak crush forces (0: no such term).
+    crush_force_weight_mm_per_kn: float = 0.0
     name: str = ""
     description: str = ""
     source: str | None = None

@@ -267,15 +267,15 @@ class Stepper:
     pair), one write of the forces, one Pymunk step. Buffers and constants are laid out
     once per body order.
 
-    Row r of the space's body array is body ``order[r]`` of ``pairs`` and ``constants``
-    (default: the order added) and belongs to candidate ``candidate[r]`` (default: all
-    to one).
+    Row r of the space's body array is body ``order[r]`` of ``pairs`` and of ``constants``
+    (:meth:`MotionConstants.packed`) (default: the order added), and belongs to candidate
+    ``candidate[r]`` (default: all to one).
     """
 
     def __init__(
         self,
         pairs: VehiclePairs,
-        constants: MotionConstants,
+        constants: NDArray[np.float64],
         dt: float,
         order: NDArray[np.intp] | None = None,
         candidate: NDArray[np.intp] | None = None,
@@ -293,7 +293,7 @@ class Stepper:
         self.rest = np.zeros(n, dtype=bool)  #: bodies at rest at the last :meth:`forces`
         self.moving = np.zeros(candidates, dtype=np.intp)  #: moving bodies per candidate
         self.candidate = np.zeros(n, dtype=np.intp) if candidate is None else candidate
-        self._constants = np.ascontiguousarray(constants.packed(dt)[order])
+        self._constants = constants[order]
         row_of = np.full(len(pairs.partner), -1, dtype=np.intp)
         row_of[order] = np.arange(n)
         partner = pairs.partner[order]
@@ -373,7 +373,7 @@ def simulate_motion(
         for start in starts
     ]
     pairs = VehiclePairs(space, bodies, [(0, 1)] if n == 2 else [], hold_crash_contact)
-    stepper = Stepper(pairs, MotionConstants.of(starts, scene, dt), dt)
+    stepper = Stepper(pairs, MotionConstants.of(starts, scene, dt).packed(dt), dt)
     stride = max(1, round(1.0 / (settings.frame_rate_hz * dt)))
     max_steps = math.ceil(settings.time_limit_s / dt - 1e-9)
     frames_t: list[float] = []

@@ -1,4 +1,5 @@
-"""Severity: the CRASH3 crush energy against a hand computation, EES, PDOF."""
+"""Severity and stiffness: CRASH3 crush energy and force against hand computations, EES,
+PDOF, the energy and force balance of the synthetic cases, identification."""
 
 from __future__ import annotations
 
@@ -11,7 +12,9 @@ import pytest
 
 from pymrecon.core.crush import (
     crush_energy_j,
+    crush_force_n,
     energy_equivalent_speed_mps,
+    pdof_offset_rad,
     principal_direction_of_force,
 )
 from pymrecon.forward import simulate
@@ -86,49 +89,92 @@ def test_severity_is_consistent_with_the_impact_solution():
     assert energy_equivalent_speed_mps(total, va.mass_kg) > 0
 
 
-def crush_case():
-    return load_scenario(SCENARIOS / "oblique_rear_crush.toml")
+def crush_case(name="oblique_rear_crush"):
+    return load_scenario(SCENARIOS / f"{name}.toml")
 
 
-def test_energy_balance_holds_on_the_synthetic_case_built_with_known_stiffness():
+def test_peak_force_matches_a_hand_integral():
+    # force per unit width A + B C integrated over L with C linear between the points
+    c = [0.10, 0.20, 0.30, 0.30, 0.20, 0.10]
+    length, a, b = 1.5, 35_000.0, 1_000_000.0
+    mean_depth = (c[0] / 2 + c[1] + c[2] + c[3] + c[4] + c[5] / 2) / 5  # trapezoid: 0.22 m
+    assert crush_force_n(c, length, a, b) == pytest.approx(length * (a + b * mean_depth))
+    assert crush_force_n(c, length, a, b) == pytest.approx(382_500.0)
+
+
+@pytest.mark.parametrize(
+    ("pdof", "face", "alpha"),
+    [(0.0, "front", 0.0), (-30.0, "front", -30.0), (150.0, "rear", -30.0),
+     (100.0, "left", 10.0), (-80.0, "right", 10.0), (70.0, "front", 45.0)],
+)  # fmt: skip
+def test_pdof_offset_is_measured_from_the_damaged_face_and_capped(pdof, face, alpha):
+    assert math.degrees(pdof_offset_rad(pdof, face)) == pytest.approx(alpha)
+
+
+@pytest.mark.parametrize("name", ["oblique_rear_crush", "oblique_lateral_stiffness"])
+def test_energy_and_force_balance_hold_on_the_synthetic_cases(name):
+    """The cases were built with known stiffness: with it, the crush energy of both
+    vehicles is the energy the true impact dissipates and their peak forces are equal."""
     from pymrecon.search.problem import ReconstructionProblem
+    from pymrecon.severity import crush_of
+    from tools.make_crush_case import FRONT, REAR, SIDE
+
+    scenario = crush_case(name)
+    truth_stiffness = {
+        "oblique_rear_crush": (FRONT, REAR),
+        "oblique_lateral_stiffness": (FRONT, SIDE),
+    }
+    stiffness = {
+        f"{key}.{gene}": value
+        for key, pair in zip("AB", truth_stiffness[name], strict=True)
+        for gene, value in zip(("stiffness_a_npm", "stiffness_b_npm2"), pair, strict=True)
+    }
+    crash = simulate(scenario).crash
+    both = crush_of(scenario.crush, crash, stiffness)
+    assert sum(c.energy_j for c in both) == pytest.approx(crash.energy_dissipated_j, rel=1e-5)
+    assert both[0].peak_force_n == pytest.approx(both[1].peak_force_n, rel=1e-5)
+    assert any(abs(c.pdof_offset_rad) > math.radians(5) for c in both)  # the correction acts
+    problem = ReconstructionProblem.from_scenario(scenario)
+    unknown = {g.name: stiffness[g.name] for g in problem.space.genes if "stiffness" in g.name}
+    truth = problem.space.encode(scenario.pre_impact, scenario.impact, unknown)
+    assert problem.energy_term_mm(crash, truth) < 0.5  # under 25 J and 0.5 kN
+    assert problem.evaluate(truth) < 0.5
+
+
+def test_a_wrong_stiffness_breaks_the_energy_balance_by_what_the_formula_says():
+    from pymrecon.search.problem import ReconstructionProblem
+    from pymrecon.severity import crush_of
 
     scenario = crush_case()
-    problem = ReconstructionProblem.from_scenario(scenario)
-    truth = problem.space.encode(scenario.pre_impact, scenario.impact)
-    dissipated = simulate(scenario).crash.energy_dissipated_j
-    energies = problem.crush_energies_j(truth)
-    assert sum(energies) == pytest.approx(dissipated, rel=1e-5)
-    assert problem.energy_term_mm(dissipated, truth) < 1.0  # under 10 J at 100 mm/kJ
-    assert problem.evaluate(truth) < 1.0
-    # a wrong stiffness breaks the balance and the fitness says so
+    crash = simulate(scenario).crash
     stiff = dataclasses.replace(scenario.crush[1], stiffness_b_npm2=1.2e6)
-    wrong = ReconstructionProblem.from_scenario(
-        dataclasses.replace(scenario, crush=(scenario.crush[0], stiff))
-    )
-    c_a, c_b = scenario.crush
-    expected = (
-        100.0
-        * abs(
-            crush_energy_j(c_a.depths_m, c_a.width_m, c_a.stiffness_a_npm, c_a.stiffness_b_npm2)
-            + crush_energy_j(c_b.depths_m, c_b.width_m, c_b.stiffness_a_npm, 1.2e6)
-            - dissipated
-        )
-        / 1000.0
-    )
-    assert expected > 100.0
-    assert wrong.evaluate(truth) == pytest.approx(expected, abs=1.0)
+    wrong = dataclasses.replace(scenario, crush=(scenario.crush[0], stiff))
+    problem = ReconstructionProblem.from_scenario(wrong)
+    truth = problem.space.encode(scenario.pre_impact, scenario.impact)
+    crush = sum(c.energy_j for c in crush_of(wrong.crush, crash, {}))
+    expected = scenario.crush_weight_mm_per_kj * (crush - crash.energy_dissipated_j) / 1000.0
+    assert expected > 50.0
+    assert problem.evaluate(truth) == pytest.approx(expected, abs=0.5)
 
 
-def test_identification_recovers_an_unknown_stiffness():
+@pytest.mark.parametrize("vehicle", ["A", "B"])
+def test_identification_recovers_both_stiffness_coefficients_of_a_vehicle(vehicle):
+    """With the kinematics known, the crush energy and the force balance fix a vehicle's
+    A and B (two equations, two unknowns)."""
     from pymrecon.scenario import Bound, SearchSpace
     from pymrecon.search.ga import SearchSettings
     from pymrecon.search.genes import physical_values
     from pymrecon.search.reconstruct import reconstruct
+    from tools.make_crush_case import FRONT, SIDE
 
-    scenario = crush_case()
-    truth_b = scenario.crush[1].stiffness_b_npm2
-    unknown = dataclasses.replace(scenario.crush[1], stiffness_b_npm2=None)
+    scenario = crush_case("oblique_lateral_stiffness")
+    known = {"A": FRONT, "B": SIDE}
+    crush = [
+        dataclasses.replace(c, stiffness_a_npm=known[k][0], stiffness_b_npm2=known[k][1])
+        for k, c in zip("AB", scenario.crush, strict=True)
+    ]
+    i = "AB".index(vehicle)
+    crush[i] = dataclasses.replace(crush[i], stiffness_a_npm=None, stiffness_b_npm2=None)
     truth = physical_values(scenario.pre_impact, scenario.impact)
     bounds = {
         n: Bound(v, v)
@@ -136,16 +182,19 @@ def test_identification_recovers_an_unknown_stiffness():
         if n.split(".")[-1]
         in ("collision_x_m", "collision_y_m", "speed_kmh", "heading_deg", "part_m")
     }
-    bounds["B.stiffness_b_npm2"] = Bound(4.0e5, 1.6e6)
-    case = dataclasses.replace(
-        scenario, crush=(scenario.crush[0], unknown), search=SearchSpace(bounds=bounds)
-    )
+    bounds[f"{vehicle}.stiffness_a_npm"] = Bound(0.3 * known[vehicle][0], 3.0 * known[vehicle][0])
+    bounds[f"{vehicle}.stiffness_b_npm2"] = Bound(0.3 * known[vehicle][1], 3.0 * known[vehicle][1])
+    case = dataclasses.replace(scenario, crush=tuple(crush), search=SearchSpace(bounds=bounds))
     result = reconstruct(
         case,
-        SearchSettings(population=12, generations=4, refine_evaluations=200, refine_population=10),
-    )
-    found = result.best.values["B.stiffness_b_npm2"]
-    assert found == pytest.approx(truth_b, rel=0.01)
+        SearchSettings(
+            population=16, generations=4, refine_evaluations=600, refine_population=12,
+            refine_target_mm=0.001,
+        ),
+    )  # fmt: skip
+    found = result.best.values
+    assert found[f"{vehicle}.stiffness_a_npm"] == pytest.approx(known[vehicle][0], rel=0.02)
+    assert found[f"{vehicle}.stiffness_b_npm2"] == pytest.approx(known[vehicle][1], rel=0.02)
 
 
 def test_a_stiffness_neither_given_nor_searched_is_an_input_error():
@@ -166,6 +215,7 @@ def test_a_stiffness_neither_given_nor_searched_is_an_input_error():
         ("width_m", 0.0, "crush.B.width_m: must be > 0"),
         ("stiffness_b_npm2", "stiff", "crush.B.stiffness_b_npm2: must be a number"),
         ("depth_m", [0.1, 0.2], "crush.B.depth_m: unknown key; did you mean 'depths_m'?"),
+        ("face", "reer", "crush.B.face: must be one of front, left, rear, right, got 'reer'"),
     ],
 )
 def test_bad_crush_evidence_is_refused_in_one_line(field, value, message):

@@ -29,6 +29,8 @@ def test_bundled_scenarios_reproduce_their_own_evidence(path):
     assert result.fitness_mm(scenario.evidence) < 0.01  # written to 1 micrometre
     for name, bound in scenario.search.bounds.items():  # the truth lies inside the bounds
         key, _, gene = name.partition(".")
+        if gene.startswith("stiffness"):  # not part of the pre-impact truth
+            continue
         if gene:
             state = scenario.pre_impact.a if key == "A" else scenario.pre_impact.b
             value = getattr(state, gene)

@@ -3,13 +3,18 @@ one Pymunk space), peak memory, and the speed-up of the evaluation with 2 worker
 
     python tools/bench_batch.py [--scenario scenarios/oblique_lateral.toml] [--population 100]
 
-Candidates are drawn uniformly within the scenario's search bounds (seed 0), as in a
-first generation; only physical ones are simulated and counted. dt is the scenario's.
+Two kinds of population are timed, ``--generations`` batches of each (seed 0): a first
+generation, drawn uniformly within the scenario's search bounds (about 40 % of it is not
+physical and costs no simulation; its motions vary most, so a few long ones set the number
+of steps), and a late generation, drawn about the scenario's known truth with a spread of
+2 % of each gene's range (what most of a search evaluates). Only physical candidates are
+counted as simulations. dt is the scenario's. Run it on an otherwise idle machine.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import resource
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -24,6 +29,29 @@ from pymrecon.search.reconstruct import chunked_evaluator
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def populations(problem, truth, n, generations, rng):
+    low, high = problem.space.low, problem.space.high
+    first = [
+        [(low + rng.random(len(low)) * (high - low)).tolist() for _ in range(n)]
+        for _ in range(generations)
+    ]
+    late = [
+        [
+            np.clip(truth + rng.normal(0, 0.02, len(low)) * (high - low), low, high).tolist()
+            for _ in range(n)
+        ]
+        for _ in range(generations)
+    ]
+    return {"first generation (uniform)": first, "late generation (2 % about the truth)": late}
+
+
+def timed(evaluate, batches) -> float:
+    start = time.perf_counter()
+    for b in batches:
+        evaluate(b)
+    return time.perf_counter() - start
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default=str(ROOT / "scenarios" / "oblique_lateral.toml"))
@@ -32,54 +60,35 @@ def main() -> None:
     args = parser.parse_args()
     scenario = load_scenario(args.scenario)
     problem = ReconstructionProblem.from_scenario(scenario)
+    truth = problem.space.encode(scenario.pre_impact, scenario.impact)
     rng = np.random.default_rng(0)
-    low, high = problem.space.low, problem.space.high
-    batches = [
-        [(low + rng.random(len(low)) * (high - low)).tolist() for _ in range(args.population)]
-        for _ in range(args.generations)
-    ]
-    physical = sum(sum(f < PENALTY_MM for f in problem.evaluate_many(b)) for b in batches)
-
-    n_first = sum(f < PENALTY_MM for f in problem.evaluate_many(batches[0]))
-    start = time.perf_counter()
-    problem.evaluate_each(batches[0])
-    single = n_first / (time.perf_counter() - start)
-
-    start = time.perf_counter()
-    for b in batches:
-        problem.evaluate_many(b)
-    one_space_wall = time.perf_counter() - start
-    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-
-    serial = chunked_evaluator(problem, None, 2)
-    start = time.perf_counter()
-    for b in batches:
-        serial(b)
-    chunked_wall = time.perf_counter() - start
-    with ProcessPoolExecutor(max_workers=2) as pool:
-        evaluate = chunked_evaluator(problem, pool, 2)
-        evaluate(batches[0])  # start the workers
-        start = time.perf_counter()
-        for b in batches:
-            evaluate(b)
-        parallel_wall = time.perf_counter() - start
-
+    kinds = populations(problem, truth, args.population, args.generations, rng)
     print(
         f"scenario {Path(args.scenario).name}, population {args.population}, "
-        f"dt {scenario.simulation.dt_s * 1000:g} ms, {physical} physical candidates in "
-        f"{args.generations} batches"
+        f"dt {scenario.simulation.dt_s * 1000:g} ms, {os.cpu_count()} cores"
     )
-    print(f"one-candidate path:                    {single:6.0f} simulations/s")
-    print(
-        f"batched, all {args.population} in one space:          "
-        f"{physical / one_space_wall:6.0f} simulations/s (one core)"
-    )
-    print(f"batched in two halves, one process:    {physical / chunked_wall:6.0f} simulations/s")
-    print(
-        f"the same chunks on 2 worker processes: {physical / parallel_wall:6.0f} simulations/s, "
-        f"speed-up {chunked_wall / parallel_wall:.2f}x over the halves in one process, "
-        f"{one_space_wall / parallel_wall:.2f}x over one space in one process"
-    )
+    first = kinds["first generation (uniform)"][0]
+    n_first = sum(f < PENALTY_MM for f in problem.evaluate_many(first))  # also compiles
+    single = n_first / timed(problem.evaluate_each, [first])
+    print(f"one-candidate path: {single:.0f} simulations/s")
+    serial = chunked_evaluator(problem, None, 2)
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        parallel = chunked_evaluator(problem, pool, 2)
+        parallel(first)  # start the workers
+        for kind, batches in kinds.items():
+            physical = sum(sum(f < PENALTY_MM for f in problem.evaluate_many(b)) for b in batches)
+            one_space = timed(problem.evaluate_many, batches)
+            halves = timed(serial, batches)
+            two = timed(parallel, batches)
+            print(
+                f"{kind}: {physical} physical of {len(batches) * args.population}\n"
+                f"  batched, all in one space, one process: {physical / one_space:6.0f} /s\n"
+                f"  batched in two halves, one process:     {physical / halves:6.0f} /s\n"
+                f"  the two halves on 2 worker processes:   {physical / two:6.0f} /s "
+                f"({physical / two / 2:.0f} /s per core), speed-up {halves / two:.2f}x over "
+                f"the halves in one process, {one_space / two:.2f}x over one space"
+            )
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak memory (this process): {peak_mb:.0f} MB")
 
 

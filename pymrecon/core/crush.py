@@ -37,9 +37,38 @@ def crush_energy_j(
     return energy * (1.0 + math.tan(pdof_offset_rad) ** 2)
 
 
+def crush_force_n(crush_m: Sequence[float], width_m: float, a_npm: float, b_npm2: float) -> float:
+    """Peak contact force (N) of a crush profile: the integral of A + B C over the damage
+    width, the profile linear between the equally spaced measurements.
+
+    Both structures carry the same force at the end of the crush (Newton's third law), so
+    the two vehicles' forces should balance: CRASH3's force-balance check.
+    """
+    depths = [float(c) for c in crush_m]
+    if len(depths) < 2:
+        raise ValueError("a crush profile needs at least two measurements")
+    w = width_m / (len(depths) - 1)
+    return sum(w * (a_npm + b_npm2 * (ci + cj) / 2.0) for ci, cj in itertools.pairwise(depths))
+
+
 def energy_equivalent_speed_mps(energy_j: float, mass_kg: float) -> float:
     """EES: the speed at which the vehicle's kinetic energy equals ``energy_j``."""
     return math.sqrt(2.0 * max(energy_j, 0.0) / mass_kg)
+
+
+#: Direction (degrees, vehicle frame, counter-clockwise from straight ahead) that each face
+#: looks towards: a force square onto the face comes from there.
+FACE_DIRECTION_DEG = {"front": 0.0, "left": 90.0, "rear": 180.0, "right": -90.0}
+#: Largest angle between the force and the face normal for which the (1 + tan^2) correction
+#: is applied; beyond it the crush was measured on the wrong face for that force.
+MAX_PDOF_OFFSET_DEG = 45.0
+
+
+def pdof_offset_rad(pdof_deg: float, face: str) -> float:
+    """Angle between the principal direction of force and the normal of the damaged face,
+    limited to +-MAX_PDOF_OFFSET_DEG (rad)."""
+    offset = (pdof_deg - FACE_DIRECTION_DEG[face] + 180.0) % 360.0 - 180.0
+    return math.radians(max(-MAX_PDOF_OFFSET_DEG, min(MAX_PDOF_OFFSET_DEG, offset)))
 
 
 def principal_direction_of_force(delta_v: Sequence[float], heading_rad: float) -> tuple[float, int]:

@@ -12,14 +12,12 @@ from typing import Any
 import numpy as np
 
 from pymrecon import __version__
-from pymrecon.core.crush import (
-    crush_energy_j,
-    energy_equivalent_speed_mps,
-    principal_direction_of_force,
-)
+from pymrecon.core.crush import energy_equivalent_speed_mps, principal_direction_of_force
+from pymrecon.crash import Crash
 from pymrecon.forward import ForwardResult
 from pymrecon.io.atomic import write_text_atomic
 from pymrecon.scenario import VEHICLE_KEYS, Scenario
+from pymrecon.severity import crush_of
 from pymrecon.units import mps_to_kmh, rad_to_deg, wrap_deg
 
 
@@ -107,7 +105,7 @@ def forward_to_dict(
             entry["rest_error_mm"] = _r(errors[i], 3)
         out["vehicles"][key] = entry
     if scenario.crush is not None:
-        out["crush"] = _crush_balance(scenario, crash.energy_dissipated_j, stiffness or {})
+        out["crush"] = _crush_balance(scenario, crash, stiffness or {})
     if result.motion is not None:
         m = result.motion
         out["motion"] = {
@@ -123,26 +121,27 @@ def forward_to_dict(
     return out
 
 
-def _crush_balance(
-    scenario: Scenario, dissipated_j: float, stiffness: dict[str, float]
-) -> dict[str, Any]:
-    """Crush energy and EES of each vehicle, and how well they match the impact's energy."""
+def _crush_balance(scenario: Scenario, crash: Crash, stiffness: dict[str, float]) -> dict[str, Any]:
+    """Crush energy, EES and peak force of each vehicle, and how well they match the
+    impact's energy and each other."""
+    assert scenario.crush is not None
+    both = crush_of(scenario.crush, crash, stiffness)
     out: dict[str, Any] = {}
-    total = 0.0
-    for key, vehicle, crush in zip(VEHICLE_KEYS, scenario.vehicles, scenario.crush, strict=True):
-        a = stiffness.get(f"{key}.stiffness_a_npm", crush.stiffness_a_npm)
-        b = stiffness.get(f"{key}.stiffness_b_npm2", crush.stiffness_b_npm2)
-        energy = crush_energy_j(crush.depths_m, crush.width_m, a, b)
-        total += energy
+    for key, vehicle, c in zip(VEHICLE_KEYS, scenario.vehicles, both, strict=True):
         out[key] = {
-            "stiffness_a_npm": _r(a, 3),
-            "stiffness_b_npm2": _r(b, 3),
-            "crush_energy_kj": _r(energy / 1000.0),
-            "ees_kmh": _r(mps_to_kmh(energy_equivalent_speed_mps(energy, vehicle.mass_kg))),
+            "stiffness_a_npm": _r(c.stiffness_a_npm, 3),
+            "stiffness_b_npm2": _r(c.stiffness_b_npm2, 3),
+            "pdof_offset_deg": _r(math.degrees(c.pdof_offset_rad)),
+            "crush_energy_kj": _r(c.energy_j / 1000.0),
+            "ees_kmh": _r(mps_to_kmh(energy_equivalent_speed_mps(c.energy_j, vehicle.mass_kg))),
+            "peak_force_kn": _r(c.peak_force_n / 1000.0),
         }
+    total = sum(c.energy_j for c in both)
+    dissipated_j = crash.energy_dissipated_j
     out["impact_energy_kj"] = _r(dissipated_j / 1000.0)
     out["crush_energy_kj"] = _r(total / 1000.0)
     out["mismatch_kj"] = _r((dissipated_j - total) / 1000.0)
+    out["force_mismatch_kn"] = _r((both[0].peak_force_n - both[1].peak_force_n) / 1000.0)
     return out
 
 

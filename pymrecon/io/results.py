@@ -48,13 +48,14 @@ def _difference(name: str, value: float, truth: float, perimeters: dict[str, flo
 
 
 def truth_error(result: ReconstructionResult) -> dict[str, Any] | None:
-    """Recovered minus true value of every searched quantity, where the truth is known."""
+    """Recovered minus true value of every searched quantity whose truth the scenario holds
+    ([pre_impact] and [impact]; an unknown stiffness has none)."""
     scenario = result.scenario
     if scenario.pre_impact is None:
         return None
     truth = physical_values(scenario.pre_impact, scenario.impact)
     out: dict[str, Any] = {key: {} for key in VEHICLE_KEYS}
-    for name in result.space.names:
+    for name in (n for n in result.space.names if n in truth):
         diff = round(
             _difference(name, result.best.values[name], truth[name], result.space.perimeters_m), 6
         )

@@ -216,7 +216,7 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<scenario>") -> Scen
     search_t = top.table("search", required=False)
     search = _search(search_t, vehicles) if search_t else None
     crush_t = top.table("crush", required=False)
-    crush, crush_weight = _crush(crush_t) if crush_t else (None, 100.0)
+    crush, crush_weight, force_weight = _crush(crush_t) if crush_t else (None, 100.0, 0.0)
     top.finish()
     return Scenario(
         vehicles=vehicles,  # type: ignore[arg-type]
@@ -228,6 +228,7 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<scenario>") -> Scen
         search=search,
         crush=crush,
         crush_weight_mm_per_kj=crush_weight,
+        crush_force_weight_mm_per_kn=force_weight,
         name=name,
         description=description,
         source=source,
@@ -308,16 +309,21 @@ def _simulation(t: _Table | None, source: str) -> SimulationSettings:
     return _build(SimulationSettings, t, kwargs)
 
 
+def _face(t: _Table, key: str = "face") -> str:
+    face = t.text(key)
+    if face not in FACES:
+        close = difflib.get_close_matches(face, FACES, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise t.error(key, f"must be one of {', '.join(FACES)}, got {face!r}{hint}")
+    return face
+
+
 def _part(t: _Table, key: str, vehicle: Vehicle, ranged: bool = False) -> Any:
     """A collided part written as {face = "...", offset_m = ...} -> perimeter coordinate."""
     part = t.table(key)
     assert part is not None
     part.expect("face", "offset_m")
-    face = part.text("face")
-    if face not in FACES:
-        close = difflib.get_close_matches(face, FACES, n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise part.error("face", f"must be one of {', '.join(FACES)}, got {face!r}{hint}")
+    face = _face(part)
     half = vehicle.half_width_m if face in ("front", "rear") else 0.5 * vehicle.length_m
     if ranged:
         bound = _bound(part, "offset_m")
@@ -382,15 +388,17 @@ def _evidence(t: _Table, vehicles: tuple[Vehicle, ...]) -> tuple[RestEvidence, R
     return (out[0], out[1])
 
 
-def _crush(t: _Table) -> tuple[tuple[CrushEvidence, CrushEvidence], float]:
-    t.expect("weight_mm_per_kj", *VEHICLE_KEYS)
-    weight = t.number("weight_mm_per_kj", 100.0)
-    if weight < 0:
-        raise t.error("weight_mm_per_kj", f"must be >= 0, got {weight:g}")
+def _crush(t: _Table) -> tuple[tuple[CrushEvidence, CrushEvidence], float, float]:
+    t.expect("weight_mm_per_kj", "force_weight_mm_per_kn", *VEHICLE_KEYS)
+    weights = []
+    for key, default in (("weight_mm_per_kj", 100.0), ("force_weight_mm_per_kn", 0.0)):
+        weights.append(t.number(key, default))
+        if weights[-1] < 0:
+            raise t.error(key, f"must be >= 0, got {weights[-1]:g}")
     out = []
     for key in VEHICLE_KEYS:
         c = _sub(t, key)
-        c.expect("depths_m", "width_m", "stiffness_a_npm", "stiffness_b_npm2")
+        c.expect("depths_m", "width_m", "face", "stiffness_a_npm", "stiffness_b_npm2")
         depths = c.raw("depths_m")
         if not isinstance(depths, list):
             raise c.error(
@@ -399,6 +407,7 @@ def _crush(t: _Table) -> tuple[tuple[CrushEvidence, CrushEvidence], float]:
         kwargs: dict[str, Any] = {
             "depths_m": tuple(c._number("depths_m", v) for v in depths),
             "width_m": c.number("width_m"),
+            "face": _face(c),
         }
         for k in ("stiffness_a_npm", "stiffness_b_npm2"):
             if c.has(k):
@@ -406,7 +415,7 @@ def _crush(t: _Table) -> tuple[tuple[CrushEvidence, CrushEvidence], float]:
         c.finish()
         out.append(_build(CrushEvidence, c, kwargs))
     t.finish()
-    return (out[0], out[1]), weight
+    return (out[0], out[1]), weights[0], weights[1]
 
 
 def _bound(t: _Table, key: str) -> Bound:

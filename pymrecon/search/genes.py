@@ -163,11 +163,16 @@ class GeneSpace:
         )
         return pre, impact
 
-    def encode(self, pre: PreImpact, impact: ImpactModel) -> NDArray[np.float64]:
-        """The gene vector of a physical state (the inverse of :meth:`decode`)."""
-        v = physical_values(pre, impact)
+    def encode(
+        self, pre: PreImpact, impact: ImpactModel, others: dict[str, float] | None = None
+    ) -> NDArray[np.float64]:
+        """The gene vector of a physical state (the inverse of :meth:`decode`); ``others``
+        gives genes that are not part of it (crush stiffness), by name."""
+        v = physical_values(pre, impact) | (others or {})
         out = []
         for gene in self.genes:
+            if gene.name not in v:
+                raise KeyError(f"{gene.name} is not part of the physical state: give it in others")
             value = v[gene.name]
             if gene.name.endswith(".part_m"):  # the same point, one perimeter on or back
                 p = self.perimeters_m[gene.name.partition(".")[0]]
@@ -181,13 +186,15 @@ def truth_outside_bounds(scenario: Scenario, space: GeneSpace) -> list[str]:
     (the search cannot find such a truth; worth a warning, not an error)."""
     if scenario.pre_impact is None:
         return []
-    truth = space.encode(scenario.pre_impact, scenario.impact)
+    known = physical_values(scenario.pre_impact, scenario.impact)
+    unknown = {g.name: g.low for g in space.genes if g.name not in known}  # stiffness
+    truth = space.encode(scenario.pre_impact, scenario.impact, unknown)
     where = f"{scenario.source}: " if scenario.source else ""
     return [
         f"{where}search.bounds.{_toml_name(g.name)}: the known pre-impact value {v:g} "
         f"{unit_of(g.name)} lies outside [{g.low:g}, {g.high:g}]".replace("  lies", " lies")
         for g, v in zip(space.genes, truth, strict=True)
-        if not g.low - 1e-9 <= v <= g.high + 1e-9
+        if g.name not in unknown and not g.low - 1e-9 <= v <= g.high + 1e-9
     ]
 
 

@@ -15,7 +15,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from pymrecon.batch import simulate_many
-from pymrecon.core.crush import crush_energy_j
 from pymrecon.core.impact import ImpactStatus
 from pymrecon.crash import Crash, collide_many
 from pymrecon.errors import InputError
@@ -26,8 +25,9 @@ from pymrecon.forward import (
     rest_markers,
     run_forward,
 )
-from pymrecon.scenario import VEHICLE_KEYS, RestEvidence, Scenario
+from pymrecon.scenario import RestEvidence, Scenario
 from pymrecon.search.genes import GeneSpace
+from pymrecon.severity import VehicleCrush, crush_of
 
 #: Fitness of a non-physical candidate, mm (10 km: worse than any rest error in a scene),
 #: times (1 + its violation).
@@ -80,51 +80,47 @@ class ReconstructionProblem:
         if not result.feasible or result.motion is None or result.markers_rest_m is None:
             return PENALTY_MM * (1.0 + infeasibility(result.crash))
         return self.score_rest(
-            result.markers_rest_m,
-            result.motion.time_limit_reached,
-            result.crash.energy_dissipated_j,
-            vector,
+            result.markers_rest_m, result.motion.time_limit_reached, result.crash, vector
         )
 
     def score_rest(
         self,
         markers: np.ndarray,
         time_limit_reached: bool,
-        dissipated_j: float,
+        crash: Crash,
         vector: Sequence[float],
     ) -> float:
         """The paper's fitness of simulated rest markers (mm), with the crush-energy term
         when the scenario has crush evidence; a run still moving at the time limit is
         penalised, its positions are not rest positions."""
         rest = float(np.sqrt(np.sum(marker_errors_mm(markers, self.evidence) ** 2)))
-        energy = self.energy_term_mm(dissipated_j, vector)
+        energy = self.energy_term_mm(crash, vector)
         fitness = math.hypot(rest, energy) if energy else rest
         return PENALTY_MM + fitness if time_limit_reached else fitness
 
-    def crush_energies_j(self, vector: Sequence[float]) -> tuple[float, float] | None:
-        """Each vehicle's CRASH3 crush energy (J) with the candidate's stiffness, or None."""
-        crush = self.scenario.crush
-        if crush is None:
+    def crush(
+        self, vector: Sequence[float], crash: Crash | None = None
+    ) -> tuple[VehicleCrush, VehicleCrush] | None:
+        """Both vehicles' crush energy and force with the candidate's stiffness (and the
+        direction correction of ``crash``), or None without crush evidence."""
+        if self.scenario.crush is None:
             return None
-        values = self.space.values(vector)
-        return tuple(  # type: ignore[return-value]
-            crush_energy_j(
-                c.depths_m,
-                c.width_m,
-                values[f"{key}.stiffness_a_npm"],
-                values[f"{key}.stiffness_b_npm2"],
-            )
-            for key, c in zip(VEHICLE_KEYS, crush, strict=True)
-        )
+        return crush_of(self.scenario.crush, crash, self.space.values(vector))
 
-    def energy_term_mm(self, dissipated_j: float, vector: Sequence[float]) -> float:
-        """weight (mm/kJ) x |impact energy - crush energy of both vehicles| (kJ); 0 without
-        crush evidence."""
-        energies = self.crush_energies_j(vector)
-        if energies is None:
+    def energy_term_mm(self, crash: Crash, vector: Sequence[float]) -> float:
+        """The crush evidence in mm: the hypotenuse of weight (mm/kJ) x |impact energy -
+        crush energy of both vehicles| (kJ) and force weight (mm/kN) x |difference of the
+        two peak crush forces| (kN); 0 without crush evidence."""
+        both = self.crush(vector, crash)
+        if both is None:
             return 0.0
-        mismatch_kj = abs(dissipated_j - sum(energies)) / 1000.0
-        return self.scenario.crush_weight_mm_per_kj * mismatch_kj
+        s = self.scenario
+        mismatch_j = crash.energy_dissipated_j - sum(v.energy_j for v in both)
+        energy_mm = s.crush_weight_mm_per_kj * abs(mismatch_j) / 1000.0
+        if not s.crush_force_weight_mm_per_kn:
+            return energy_mm
+        force_kn = abs(both[0].peak_force_n - both[1].peak_force_n) / 1000.0
+        return math.hypot(energy_mm, s.crush_force_weight_mm_per_kn * force_kn)
 
     def evaluate(self, vector: Sequence[float]) -> float:
         """Fitness of one candidate, mm."""
@@ -159,7 +155,5 @@ class ReconstructionProblem:
             np.stack([r.rest_heading_rad for r in rests]),
         )
         for i, rest, markers in zip(physical, rests, all_markers, strict=True):
-            out[i] = self.score_rest(
-                markers, rest.time_limit_reached, crashes[i].energy_dissipated_j, vectors[i]
-            )
+            out[i] = self.score_rest(markers, rest.time_limit_reached, crashes[i], vectors[i])
         return out

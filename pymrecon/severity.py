@@ -1,0 +1,64 @@
+"""Crush energy and peak crush force of both vehicles of a crash (CRASH3, pymrecon.core.crush).
+
+One place for what the fitness, the exports and the figures report, so they agree: the
+energy of each crush profile with its (1 + tan^2 alpha) correction for the angle between
+the crash's principal direction of force and the damaged face, and the peak force.
+No pymunk, deap or matplotlib here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from pymrecon.core.crush import (
+    crush_energy_j,
+    crush_force_n,
+    pdof_offset_rad,
+    principal_direction_of_force,
+)
+from pymrecon.crash import Crash
+from pymrecon.scenario import VEHICLE_KEYS, CrushEvidence
+
+
+@dataclass(frozen=True)
+class VehicleCrush:
+    """What one vehicle's measured crush says, with the stiffness used."""
+
+    stiffness_a_npm: float
+    stiffness_b_npm2: float
+    pdof_offset_rad: float  #: angle of the force to the damaged face's normal (capped)
+    energy_j: float
+    peak_force_n: float
+
+
+def crush_of(
+    crush: tuple[CrushEvidence, CrushEvidence],
+    crash: Crash | None,
+    stiffness: Mapping[str, float],
+) -> tuple[VehicleCrush, VehicleCrush]:
+    """Both vehicles' crush energy and force. ``stiffness`` holds searched coefficients by
+    gene name ("B.stiffness_a_npm", ...), else the evidence's own values are used; without
+    ``crash`` no direction correction is made."""
+    out = []
+    for key, c, vc in zip(
+        VEHICLE_KEYS, crush, crash.vehicles() if crash else (None, None), strict=True
+    ):
+        a = stiffness.get(f"{key}.stiffness_a_npm", c.stiffness_a_npm)
+        b = stiffness.get(f"{key}.stiffness_b_npm2", c.stiffness_b_npm2)
+        if a is None or b is None:
+            raise ValueError(f"vehicle {key}'s crush stiffness is neither given nor searched")
+        alpha = 0.0
+        if vc is not None:
+            pdof_deg = principal_direction_of_force(vc.delta_v_mps, vc.heading_rad)[0]
+            alpha = pdof_offset_rad(pdof_deg, c.face)
+        out.append(
+            VehicleCrush(
+                stiffness_a_npm=a,
+                stiffness_b_npm2=b,
+                pdof_offset_rad=alpha,
+                energy_j=crush_energy_j(c.depths_m, c.width_m, a, b, alpha),
+                peak_force_n=crush_force_n(c.depths_m, c.width_m, a, b),
+            )
+        )
+    return out[0], out[1]
