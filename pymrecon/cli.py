@@ -106,6 +106,15 @@ def _format_simulation(data: dict[str, Any]) -> str:
             f"Crush energy: {per}; impact dissipates {c['impact_energy_kj']:.1f} kJ, "
             f"mismatch {c['mismatch_kj']:+.2f} kJ"
         )
+        lines.append(
+            "Crush stiffness and peak force: "
+            + "; ".join(
+                f"{k}: A = {c[k]['stiffness_a_npm']:.0f} N/m, B = {c[k]['stiffness_b_npm2']:.0f} "
+                f"N/m^2, force {c[k]['peak_force_kn']:.1f} kN"
+                for k in ("A", "B")
+            )
+            + f"; force difference {c['force_mismatch_kn']:+.1f} kN"
+        )
     if "fitness_mm" in data:
         lines.append(f"Fitness (paper's evaluation function): {data['fitness_mm']:.1f} mm")
     return "\n".join(lines)

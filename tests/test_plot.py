@@ -110,6 +110,28 @@ def test_overlay_outlines_sit_at_the_simulated_and_measured_rest_poses():
     assert ax.get_xlabel() == "X (m)" and ax.get_ylabel() == "Y (m)"
 
 
+def test_overlay_shows_the_severity_of_the_impact():
+    """Delta-V arrows from each CM at impact, and the numbers of simulate's output."""
+    from pymrecon.io.export import forward_to_dict
+
+    scenario = load_scenario(SCENARIOS / "oblique_rear_crush.toml")
+    forward = simulate(scenario)
+    fig = rest_overlay_figure(scenario, forward)
+    ax = fig.axes[0]
+    arrows = [a for a in ax.texts if getattr(a, "arrow_patch", None) and a.get_text() == ""]
+    data = forward_to_dict(scenario, forward)
+    for key, vc in zip("AB", forward.crash.vehicles(), strict=True):
+        arrow = next(a for a in arrows if np.allclose(a.xyann, vc.position_m))
+        length_m = np.hypot(*(np.asarray(arrow.xy) - vc.position_m))
+        assert length_m == pytest.approx(0.1 * data["vehicles"][key]["delta_v_kmh"], rel=1e-6)
+    box = next(t.get_text() for t in ax.texts if "delta-V" in t.get_text())
+    v = data["vehicles"]
+    assert f"A: delta-V {v['A']['delta_v_kmh']:.1f} km/h" in box
+    assert f"({v['B']['pdof_clock']} o'clock)" in box
+    assert f"EES {data['crush']['B']['ees_kmh']:.1f} km/h" in box
+    assert f"dissipates {data['impact']['energy_dissipated_kj']:.1f} kJ" in box
+
+
 def test_convergence_figure_plots_the_logbook_on_a_log_scale():
     logbook = [{"gen": g, "best": 1000.0 / (g + 1), "mean": 5000.0 / (g + 1)} for g in range(6)]
     fig = convergence_figure(logbook, threshold_mm=100.0)

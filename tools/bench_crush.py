@@ -6,9 +6,9 @@
    Each seed is reconstructed twice: from the rest positions alone (the scenario without
    its [crush]) and with the crush evidence. The spread of the recovered speeds across
    seeds, all with near-zero rest error, shows the ambiguity and how much crush narrows it.
-2. scenarios/oblique_rear_stiffness.toml identifies vehicle B's CRASH3 stiffness A and B
-   from the crush energy and the force balance; the errors against the values the case was
-   built with are printed.
+2. scenarios/oblique_lateral_stiffness.toml identifies vehicle B's CRASH3 side stiffness
+   A and B from the crush energy and the force balance; the errors against the values the
+   case was built with (tools/make_crush_case.py) are printed.
 """
 
 from __future__ import annotations
@@ -19,12 +19,14 @@ import statistics
 from dataclasses import replace
 from pathlib import Path
 
+from make_crush_case import SIDE  # tools/, the directory of this script
+
 from pymrecon.io.scenario_file import load_scenario
-from pymrecon.search.problem import ReconstructionProblem
 from pymrecon.search.reconstruct import reconstruct, settings_from_scenario
+from pymrecon.severity import crush_of
 
 ROOT = Path(__file__).resolve().parent.parent
-TRUE_STIFFNESS_B = {"B.stiffness_a_npm": 35_000.0, "B.stiffness_b_npm2": 800_000.0}
+TRUE_STIFFNESS_B = dict(zip(("B.stiffness_a_npm", "B.stiffness_b_npm2"), SIDE, strict=True))
 
 
 def run(scenario, seed: int, workers: int):
@@ -49,8 +51,7 @@ def main() -> None:
             err = result.truth_error()
             forward = result.best.forward
             # the crush energy that the truth's stiffness gives, against this impact's
-            crush_j = sum(ReconstructionProblem.from_scenario(crush_case).crush_energies_j(
-                result.best.vector) or (0.0,))  # fmt: skip
+            crush_j = sum(c.energy_j for c in crush_of(crush_case.crush, forward.crash, {}))
             mismatch = forward.crash.energy_dissipated_j - crush_j
             for key in errors:
                 errors[key].append(err[key]["speed_kmh"])
@@ -69,8 +70,10 @@ def main() -> None:
             f"B {statistics.median(abs(x) for x in errors['B']):.2f} km/h"
         )
 
-    stiffness_case = load_scenario(ROOT / "scenarios" / "oblique_rear_stiffness.toml")
-    print("\nidentification of B's stiffness (true A 35000 N/m, B 800000 N/m^2)")
+    stiffness_case = load_scenario(ROOT / "scenarios" / "oblique_lateral_stiffness.toml")
+    print(
+        f"\nidentification of B's side stiffness (true A {SIDE[0]:.0f} N/m, B {SIDE[1]:.0f} N/m^2)"
+    )
     for seed in seeds:
         result = run(stiffness_case, seed, args.workers)
         values = result.best.values

@@ -4,7 +4,8 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+import textwrap
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -14,6 +15,8 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
+from pymrecon.core.crush import energy_equivalent_speed_mps, principal_direction_of_force
+from pymrecon.crash import Crash
 from pymrecon.forward import ForwardResult
 from pymrecon.io.atomic import write_bytes_atomic
 from pymrecon.plot.drawing import (
@@ -25,6 +28,8 @@ from pymrecon.plot.drawing import (
     wheel_polygons,
 )
 from pymrecon.scenario import VEHICLE_KEYS, RestEvidence, Scenario
+from pymrecon.severity import crush_of
+from pymrecon.units import mps_to_kmh
 
 
 def save_figure(fig: Figure, path: str | Path, dpi: int = 150) -> Path:
@@ -65,7 +70,10 @@ def convergence_figure(
         )
     ax.set_xlabel("generation (GA, then refinement iterations)" if refine else "generation")
     ax.set_ylabel("fitness (mm)")
-    ax.set_title(title or "Evaluation of the best and mean individual per generation")
+    ax.set_title(
+        textwrap.fill(title or "Evaluation of the best and mean individual per generation", 80),
+        fontsize=10,
+    )
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     fig.tight_layout()
@@ -114,13 +122,69 @@ def _add_vehicle(
     return patch
 
 
+#: Length of the delta-V arrows in the scene, m per km/h.
+DELTA_V_ARROW_M_PER_KMH = 0.1
+
+
+def severity_lines(
+    scenario: Scenario, crash: Crash, stiffness: Mapping[str, float] | None = None
+) -> list[str]:
+    """The severity of the impact in words: energy dissipated, and per vehicle delta-V,
+    PDOF and (with crush evidence) crush energy and EES."""
+    lines = [f"impact dissipates {crash.energy_dissipated_j / 1000:.1f} kJ"]
+    crush = crush_of(scenario.crush, crash, stiffness or {}) if scenario.crush else None
+    for i, (key, vehicle, vc) in enumerate(
+        zip(VEHICLE_KEYS, scenario.vehicles, crash.vehicles(), strict=True)
+    ):
+        pdof, clock = principal_direction_of_force(vc.delta_v_mps, vc.heading_rad)
+        line = (
+            f"{key}: delta-V {mps_to_kmh(float(np.hypot(*vc.delta_v_mps))):.1f} km/h, "
+            f"PDOF {pdof:.0f} deg ({clock} o'clock)"
+        )
+        if crush is not None:
+            ees = mps_to_kmh(energy_equivalent_speed_mps(crush[i].energy_j, vehicle.mass_kg))
+            line += f", crush {crush[i].energy_j / 1000:.1f} kJ, EES {ees:.1f} km/h"
+        lines.append(line)
+    return lines
+
+
+def _add_severity(
+    ax: Any, scenario: Scenario, crash: Crash, stiffness: Mapping[str, float] | None
+) -> None:
+    """Delta-V arrows from each CM at impact, and the severity in a corner box."""
+    for i, vc in enumerate(crash.vehicles()):
+        dv = DELTA_V_ARROW_M_PER_KMH * mps_to_kmh(1.0) * np.asarray(vc.delta_v_mps)
+        ax.annotate(
+            "",
+            xy=vc.position_m + dv,
+            xytext=vc.position_m,
+            arrowprops={"arrowstyle": "-|>", "color": COLOURS[i], "lw": 2.0},
+            zorder=7,
+        )
+        ax.plot([], [], color=COLOURS[i], lw=2.0, label=f"{VEHICLE_KEYS[i]} delta-V")
+    ax.text(
+        0.99,
+        0.01,
+        "\n".join(severity_lines(scenario, crash, stiffness)),
+        transform=ax.transAxes,
+        ha="right",
+        va="bottom",
+        fontsize=7.5,
+        bbox={"boxstyle": "round", "facecolor": "white", "alpha": 0.85, "edgecolor": "0.7"},
+        zorder=8,
+    )
+
+
 def rest_overlay_figure(
     scenario: Scenario,
     forward: ForwardResult,
     evidence: tuple[RestEvidence, RestEvidence] | None = None,
     title: str = "",
+    stiffness: Mapping[str, float] | None = None,
 ) -> Figure:
-    """The scene: impact configuration, CM paths, measured (light) and simulated rest outlines.
+    """The scene: impact configuration with the delta-V of each vehicle, CM paths, measured
+    (light) and simulated rest outlines, and the severity of the impact (``stiffness``:
+    searched crush coefficients by gene name).
 
     Simulated rest outlines carry the gid ``simulated_rest_A`` / ``simulated_rest_B``.
     """
@@ -200,6 +264,8 @@ def rest_overlay_figure(
         arrowprops={"arrowstyle": "->", "color": "k", "lw": 1.2},
         zorder=6,
     )
+    if crash.feasible:
+        _add_severity(ax, scenario, crash, stiffness)
     ax.set_aspect("equal", adjustable="datalim")
     ax.autoscale_view()
     ax.margins(0.08)
@@ -208,10 +274,15 @@ def rest_overlay_figure(
     ax.grid(True, alpha=0.3)
     ax.add_artist(
         AnchoredSizeBar(
-            ax.transData, 5.0, "5 m", loc="lower right", frameon=False, size_vertical=0.08, pad=0.6
+            ax.transData, 5.0, "5 m", loc="upper right", frameon=False, size_vertical=0.08, pad=0.6
         )
     )
-    ax.set_title(title or "Impact configuration and rest positions: measured (light) and simulated")
+    ax.set_title(
+        textwrap.fill(
+            title or "Impact configuration and rest positions: measured (light) and simulated", 80
+        ),
+        fontsize=10,
+    )
     ax.legend(loc="upper left", fontsize=8, ncol=2)
     fig.tight_layout()
     return fig

@@ -31,6 +31,7 @@ def write_reconstruction_figures(result: ReconstructionResult, directory: str | 
         result.best.forward,
         title=f"{name}: fitness {result.best.fitness_mm:.1f} mm "
         "(measured rest light, simulated solid)",
+        stiffness=result.best.values,
     )
     return [save_figure(conv, d / "convergence.png"), save_figure(overlay, d / "rest_overlay.png")]
 

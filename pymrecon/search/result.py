@@ -78,7 +78,9 @@ class ReconstructionResult:
         from pymrecon.plot.figures import rest_overlay_figure
 
         return rest_overlay_figure(
-            replace(self.scenario, impact=self.best.impact), self.best.forward
+            replace(self.scenario, impact=self.best.impact),
+            self.best.forward,
+            stiffness=self.best.values,
         )
 
     def save_figures(self, directory: str | Path) -> list[Path]:
