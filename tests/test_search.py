@@ -303,3 +303,63 @@ def test_rank_sus_selection_gives_each_rank_its_expected_share():
         expected = k * weights[rank] / sum(weights)
         count = sum(c is ind for c in chosen)
         assert _math.floor(expected) <= count <= _math.ceil(expected)
+
+
+def _fake_fitness(vectors):
+    """A cheap deterministic stand-in for the simulation (never below the threshold)."""
+    return [1000.0 + float(np.sum(np.square(v))) for v in vectors]
+
+
+def test_repair_evaluates_only_physical_candidates_inside_the_bounds():
+    from pymrecon.search.ga import run_ga
+
+    problem = ReconstructionProblem.from_scenario(lateral())
+    space = problem.space
+    settings = SearchSettings(population=30, generations=2, elite=2, refine_evaluations=0)
+    evaluated = []
+
+    def evaluate_many(vectors):
+        evaluated.extend(vectors)
+        return _fake_fitness(vectors)
+
+    def run(**overrides):
+        evaluated.clear()
+        return run_ga(
+            space,
+            replace(settings, **overrides),
+            evaluate_many,
+            penalty_mm=PENALTY_MM,
+            feasible=problem.feasible,
+        )
+
+    plain = run(repair_tries=0)
+    assert not all(problem.feasible(v) for v in evaluated)  # the repair has work to do
+    assert plain.feasibility_checks == 0
+    repaired = run(repair_tries=20)
+    assert evaluated and all(problem.feasible(v) for v in evaluated)
+    assert all(np.all(space.low <= v) and np.all(v <= space.high) for v in evaluated)
+    assert repaired.feasibility_checks >= len(evaluated) == repaired.evaluations
+
+
+def test_resume_with_repair_continues_as_the_uninterrupted_run():
+    from pymrecon.search.ga import run_ga
+
+    problem = ReconstructionProblem.from_scenario(lateral())
+    settings = SearchSettings(population=20, generations=3, elite=2, repair_tries=20)
+    snapshots = []
+
+    def run(**kwargs):
+        return run_ga(
+            problem.space,
+            settings,
+            _fake_fitness,
+            penalty_mm=PENALTY_MM,
+            feasible=problem.feasible,
+            **kwargs,
+        )
+
+    whole = run(on_generation=lambda snap: snapshots.append(json.loads(json.dumps(snap))))
+    resumed = run(resume=snapshots[1])
+    assert [list(ind) for ind in resumed.population] == [list(ind) for ind in whole.population]
+    assert resumed.feasibility_checks == whole.feasibility_checks > 0
+    assert resumed.evaluations == whole.evaluations

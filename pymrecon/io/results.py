@@ -108,6 +108,7 @@ def result_to_dict(result: ReconstructionResult) -> dict[str, Any]:
             },
             "generations": result.generations,
             "evaluations": result.evaluations,
+            "feasibility_checks": result.feasibility_checks,
             "stop_reason": result.stop_reason,
             "versions": _versions(),
         },

@@ -58,6 +58,7 @@ SEARCH_SETTINGS = {
     "blend_alpha": float,
     "tournament_size": int,
     "child_mutation": float,
+    "repair_tries": int,
     "hall_of_fame_size": int,
     "evaluation_spaces": int,
     "refine_evaluations": int,

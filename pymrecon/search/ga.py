@@ -17,6 +17,7 @@ import random
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields, replace
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -51,6 +52,8 @@ LOGBOOK_COLUMNS = (
 )
 #: Maps a list of gene vectors to their fitness values (mm), in order.
 EvaluateMany = Callable[[list[list[float]]], list[float]]
+#: Whether a gene vector's impact is physical (cheap: no simulation).
+Feasible = Callable[[list[float]], bool]
 
 
 @dataclass(frozen=True)
@@ -69,6 +72,9 @@ class SearchSettings:
     blend_alpha: float = 0.25  #: BLX-alpha extension; 0 is intermediate crossover
     child_mutation: float = 0.5  #: chance that a crossover child is also mutated
     tournament_size: int = 3  #: 0 selects by stochastic universal sampling on rank instead
+    #: Redraws of a candidate whose impact is not physical (initial draw or child), before
+    #: it is evaluated; 0 evaluates every candidate as drawn.
+    repair_tries: int = 20
     hall_of_fame_size: int = 10
     #: Pymunk spaces each batch of candidates is split into, one per worker at a time. Fixed
     #: by the settings, not by the worker count, so the worker count cannot change a result.
@@ -90,6 +96,7 @@ class SearchSettings:
             ("mutation_probability", 0 < self.mutation_probability <= 1, "must be in (0, 1]"),
             ("blend_alpha", self.blend_alpha >= 0, "must be >= 0"),
             ("tournament_size", self.tournament_size >= 0, "must be >= 0"),
+            ("repair_tries", self.repair_tries >= 0, "must be >= 0"),
             ("child_mutation", 0 <= self.child_mutation <= 1, "must be between 0 and 1"),
             ("hall_of_fame_size", self.hall_of_fame_size >= 1, "must be >= 1"),
             ("evaluation_spaces", self.evaluation_spaces >= 1, "must be >= 1"),
@@ -134,6 +141,7 @@ class GAOutcome:
     evaluations: int
     generations: int
     stop_reason: str
+    feasibility_checks: int = 0  #: analytic impact checks made by the repair
 
 
 def population_stats(fitness: Sequence[float], penalty_mm: float) -> dict[str, float | int]:
@@ -206,6 +214,7 @@ def run_ga(
     evaluate_many: EvaluateMany,
     *,
     penalty_mm: float,
+    feasible: Feasible | None = None,
     progress: Callable[[dict[str, Any]], None] | None = None,
     on_generation: Callable[[dict[str, Any]], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
@@ -218,6 +227,9 @@ def run_ga(
     takes such a snapshot and continues exactly as the uninterrupted run would.
     ``should_stop`` is asked after every generation (Ctrl-C): the run then ends there with
     stop reason "interrupted".
+    With ``feasible`` and ``settings.repair_tries`` > 0, a candidate whose impact is not
+    physical is drawn again (initial draw, or the same parents' crossover or mutation) up
+    to that many times before it is evaluated, so the evaluations go to physical ones.
     """
     rng = random.Random(settings.seed)
     low, high = space.low.tolist(), space.high.tolist()
@@ -249,7 +261,42 @@ def run_ga(
     logbook.header = list(LOGBOOK_COLUMNS)
     cache: dict[tuple[float, ...], float] = {}
     evaluations = 0
+    checks = 0
     start = time.perf_counter()
+
+    def repaired(ind: Any, redraw: Callable[[], Any]) -> Any:
+        """``ind``, or else the first physical of up to ``repair_tries`` redraws (else the
+        last redraw: the graded penalty still ranks it)."""
+        nonlocal checks
+        if feasible is None:
+            return ind
+        for attempt in range(settings.repair_tries + 1):
+            if attempt:
+                ind = redraw()
+            checks += 1
+            if feasible(list(ind)):
+                break
+        return ind
+
+    def drawn() -> Any:
+        return Individual(
+            initial_value(g.low, g.high, g.likely, g.spread, rng) for g in space.genes
+        )
+
+    def crossed(a: Any, b: Any, which: int, sigma: float) -> Any:
+        pair = (toolbox.clone(a), toolbox.clone(b))
+        toolbox.mate(*pair)
+        child = pair[which]
+        del child.fitness.values
+        if settings.child_mutation and rng.random() < settings.child_mutation:
+            toolbox.mutate(child, sigma_fraction=sigma)
+        return child
+
+    def mutated(parent: Any, sigma: float) -> Any:
+        mutant = toolbox.clone(parent)
+        toolbox.mutate(mutant, sigma_fraction=sigma)
+        del mutant.fitness.values
+        return mutant
 
     def evaluate(individuals: list[Any]) -> int:
         nonlocal evaluations
@@ -283,14 +330,14 @@ def run_ga(
             "rng": _rng_state(rng),
             "cache": [[*key, value] for key, value in cache.items()],
             "evaluations": evaluations,
+            "feasibility_checks": checks,
             "elapsed_s": time.perf_counter() - start,
         }
 
     if resume is None:
-        population = [
-            Individual(initial_value(g.low, g.high, g.likely, g.spread, rng) for g in space.genes)
-            for _ in range(settings.population)
-        ]
+        population = [drawn() for _ in range(settings.population)]
+        if settings.repair_tries:
+            population = [repaired(ind, drawn) for ind in population]
         gen = 0
         entry = record(gen, evaluate(population))
     else:
@@ -303,6 +350,7 @@ def run_ga(
         rng.setstate((resume["rng"][0], tuple(resume["rng"][1]), resume["rng"][2]))
         cache.update({tuple(row[:-1]): float(row[-1]) for row in resume["cache"]})
         evaluations = int(resume["evaluations"])
+        checks = int(resume.get("feasibility_checks", 0))
         start = time.perf_counter() - float(resume["elapsed_s"])
         entry = dict(resume["logbook"][-1])
     if on_generation is not None and resume is None:
@@ -323,7 +371,10 @@ def run_ga(
         n_cx = round(settings.crossover_fraction * n_rest)
         n_mut = n_rest - n_cx
         parents = toolbox.select(population, n_cx + n_cx % 2 + n_mut)
+        shrink = 1.0 - settings.mutation_shrink * gen / max(settings.generations, 1)
+        sigma = settings.mutation_sigma * shrink
         children: list[Any] = []
+        recipes: list[Callable[[], Any]] = []  # how each child was bred, to breed it again
         for i in range(0, n_cx, 2):
             mate = parents[i + 1]
             for _ in range(5):  # a crossover of two equal parents only makes a clone
@@ -334,19 +385,19 @@ def run_ga(
             toolbox.mate(c1, c2)
             del c1.fitness.values, c2.fitness.values
             children += [c1, c2]
-        children = children[:n_cx]
-        shrink = 1.0 - settings.mutation_shrink * gen / max(settings.generations, 1)
+            recipes += [partial(crossed, parents[i], mate, k, sigma) for k in (0, 1)]
+        children, recipes = children[:n_cx], recipes[:n_cx]
         for child in children:
             if settings.child_mutation and rng.random() < settings.child_mutation:
-                toolbox.mutate(child, sigma_fraction=settings.mutation_sigma * shrink)
+                toolbox.mutate(child, sigma_fraction=sigma)
         for parent in parents[n_cx + n_cx % 2 :]:
-            mutant = toolbox.clone(parent)
-            toolbox.mutate(mutant, sigma_fraction=settings.mutation_sigma * shrink)
-            del mutant.fitness.values
-            children.append(mutant)
+            children.append(mutated(parent, sigma))
+            recipes.append(partial(mutated, parent, sigma))
+        if settings.repair_tries:
+            children = [repaired(c, r) for c, r in zip(children, recipes, strict=True)]
         population = elites + children
         entry = record(gen, evaluate(population))
         if on_generation is not None:
             on_generation(snapshot())
 
-    return GAOutcome(logbook, start, population, hof, evaluations, gen, stop_reason)
+    return GAOutcome(logbook, start, population, hof, evaluations, gen, stop_reason, checks)

@@ -122,6 +122,11 @@ class ReconstructionProblem:
         force_kn = abs(both[0].peak_force_n - both[1].peak_force_n) / 1000.0
         return math.hypot(energy_mm, s.crush_force_weight_mm_per_kn * force_kn)
 
+    def feasible(self, vector: Sequence[float]) -> bool:
+        """Whether a candidate's impact is physical (analytic: nothing is simulated)."""
+        pre, impact = self.space.decode(vector)
+        return collide(self.scenario.vehicles, pre, impact).feasible
+
     def evaluate(self, vector: Sequence[float]) -> float:
         """Fitness of one candidate, mm."""
         return self.score(self.forward(vector), vector)

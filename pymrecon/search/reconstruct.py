@@ -87,6 +87,7 @@ def reconstruct(
                 settings,
                 evaluate_many,
                 penalty_mm=PENALTY_MM,
+                feasible=problem.feasible,
                 progress=progress,
                 should_stop=should_stop,
                 resume=resume["ga"] if resume else None,
@@ -98,6 +99,7 @@ def reconstruct(
                 "hall_of_fame": rows_of(outcome.hall_of_fame),
                 "logbook": [dict(entry) for entry in outcome.logbook],
                 "evaluations": outcome.evaluations,
+                "feasibility_checks": outcome.feasibility_checks,
                 "generations": outcome.generations,
                 "stop_reason": outcome.stop_reason,
                 "elapsed_s": time.perf_counter() - outcome.clock_start,
@@ -170,6 +172,7 @@ def reconstruct(
         evaluations=evaluations,
         generations=ga["generations"],
         stop_reason=stop_reason,
+        feasibility_checks=ga.get("feasibility_checks", 0),
         wall_time_s=time.perf_counter() - start,
         workers=workers if executor is not None else 1,
     )

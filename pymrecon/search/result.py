@@ -43,6 +43,7 @@ class ReconstructionResult:
     stop_reason: str
     wall_time_s: float
     workers: int
+    feasibility_checks: int = 0  #: analytic impact checks of the GA's repair (not evaluations)
 
     def to_dict(self) -> dict[str, Any]:
         from pymrecon.io.results import result_to_dict
