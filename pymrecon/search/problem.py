@@ -16,7 +16,7 @@ import numpy as np
 
 from pymrecon.batch import simulate_many
 from pymrecon.core.impact import ImpactStatus
-from pymrecon.crash import Crash, collide_many
+from pymrecon.crash import Crash, collide, collide_many
 from pymrecon.errors import InputError
 from pymrecon.forward import (
     ForwardResult,
