@@ -1,7 +1,7 @@
 """Reconstructions of the paper cases over several seeds: fitness, speed errors, cost.
 
     python tools/bench_search.py [--seeds 1,2,3,4,5 | --seeds 1-20] [--workers 2]
-        [--no-refine] [--set repair_tries=0 --set initial_sampling=latin ...]
+        [--no-refine] [--set repair_tries=0 --set blend_line=true ...]
 
 With --no-refine the GA runs alone with the paper's settings (population 100, 5 elite,
 crossover fraction 0.95, stop below 100 mm or after 20 generations); otherwise the CMA-ES
@@ -37,6 +37,8 @@ def seeds_of(text: str) -> list[int]:
 def override(text: str) -> tuple[str, Any]:
     name, _, value = text.partition("=")
     kind = type(getattr(SearchSettings(), name))
+    if kind is bool:
+        return name, value.lower() in ("1", "true", "yes")
     return name, kind(value)
 
 
