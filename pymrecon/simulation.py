@@ -2,11 +2,12 @@
 
 Each vehicle is a Pymunk polygon body (its outline) with explicit mass and moment. Before
 every step the four locked-wheel friction forces and the aerodynamic terms of every body
-are computed at once with numpy (pymrecon.core.tyres) and written through ``pymunk.batch``;
-Pymunk integrates. The analytic impulse is the crash: the contact of the vehicles that
-collided is ignored until they first separate, after which any new contact (a secondary
-impact) is resolved by Pymunk's contact solver. Rest is detected here (Pymunk never
-sleeps a body under forces). No deap or matplotlib here.
+are computed in one call of the compiled kernel (pymrecon.core.kernel, held to the numpy
+reference pymrecon.core.tyres) and written through ``pymunk.batch``; Pymunk integrates.
+The analytic impulse is the crash: the contact of the vehicles that collided is ignored
+until their outlines first part, after which any new contact (a secondary impact) is
+resolved by Pymunk's contact solver. Rest is detected here (Pymunk never sleeps a body
+under forces). No deap or matplotlib here.
 """
 
 from __future__ import annotations

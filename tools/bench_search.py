@@ -6,8 +6,9 @@
 With --no-refine the GA runs alone with the paper's settings (population 100, 5 elite,
 crossover fraction 0.95, stop below 100 mm or after 20 generations); otherwise the CMA-ES
 refinement follows. ``--set`` overrides any other search setting. Prints one line per case
-and seed (evals: candidates scored; physical: those simulated; checks: the repair's
-analytic feasibility checks), then per case the median fitness and mean cost.
+and seed (evals: candidates scored; physical: the GA's candidates that were simulated;
+checks: the repair's analytic feasibility checks), then per case the median fitness and
+mean cost.
 """
 
 from __future__ import annotations
@@ -67,10 +68,12 @@ def main() -> None:
                 scenario,
                 settings_from_scenario(scenario, **overrides),
                 workers=args.workers,
-                on_checkpoint=lambda snap, last=last: last.update(snap),
+                on_checkpoint=lambda snap, last=last: (
+                    last.update(snap["ga"]) if snap["phase"] == "ga" else None
+                ),
             )
             wall = time.perf_counter() - start
-            physical = sum(row[-1] < PENALTY_MM for row in last["ga"]["cache"])
+            physical = sum(row[-1] < PENALTY_MM for row in last["cache"])
             err = result.truth_error()
             rows.append((result.best.fitness_mm, result.evaluations, physical))
             print(

@@ -156,6 +156,7 @@ def reconstruct(
                 on_iteration=checkpoint,
                 should_stop=should_stop,
                 resume=resume["refine"] if resume and resume["phase"] == "refine" else None,
+                elites=vectors,
             )
             evaluations += refined.evaluations
             stop_reason = f"{stop_reason}, then refinement: {refined.stop_reason}"

@@ -49,20 +49,27 @@ def refine_cmaes(
     on_iteration: Callable[[dict[str, Any]], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
     resume: dict[str, Any] | None = None,
+    elites: Sequence[Sequence[float]] = (),
 ) -> RefineOutcome:
     """Run CMA-ES from ``start`` until ``target_mm``, the budget, or a collapsed step size.
 
-    ``population`` samples per iteration (0: twice CMA-ES's default 4 + 3 ln n). After
-    every iteration ``on_iteration`` receives a JSON-ready snapshot; ``resume`` continues
-    from one exactly.
+    ``population`` samples per iteration (0: twice CMA-ES's default 4 + 3 ln n). With
+    ``elites`` (the GA's best distinct solutions) the search starts with their covariance
+    about ``start``, plus ``sigma`` in every direction: the shape of the valley the GA
+    found, instead of a sphere. After every iteration ``on_iteration`` receives a
+    JSON-ready snapshot; ``resume`` continues from one exactly.
     """
     low, high = space.low, space.high
     width = np.where(high > low, high - low, 1.0)
     n = len(space)
     lam = population or 2 * (4 + int(3 * math.log(n)))
-    strategy = cma.Strategy(
-        centroid=list((np.asarray(start) - low) / width), sigma=sigma, lambda_=lam
-    )
+    centre = (np.asarray(start) - low) / width
+    options: dict[str, Any] = {}
+    if len(elites) >= 2:
+        spread = (np.asarray(elites) - low) / width - centre
+        covariance = spread.T @ spread / len(elites) + sigma**2 * np.eye(n)
+        options["cmatrix"] = covariance / sigma**2
+    strategy = cma.Strategy(centroid=list(centre), sigma=sigma, lambda_=lam, **options)
     if resume is None:
         np.random.seed((seed * 7919 + 17) % 2**32)
         best_vector, best_fitness = list(start), float(start_fitness)
