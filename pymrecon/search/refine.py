@@ -76,7 +76,11 @@ def refine_cmaes(
         evaluations, gen = 0, first_generation
     else:
         for name, value in resume["strategy"].items():
-            setattr(strategy, name, np.array(value) if isinstance(value, list) else value)
+            if isinstance(value, list):  # in the memory layout the strategy's own code makes
+                current = getattr(strategy, name, None)
+                fortran = isinstance(current, np.ndarray) and not current.flags.c_contiguous
+                value = np.array(value, order="F" if fortran else "C")
+            setattr(strategy, name, value)
         kind, keys, pos, has_gauss, cached = resume["np_random"]
         np.random.set_state((kind, np.array(keys, dtype=np.uint32), pos, has_gauss, cached))
         best_vector, best_fitness = list(resume["best_vector"]), float(resume["best_fitness"])
