@@ -75,6 +75,7 @@ def test_batched_rest_positions_agree_with_the_one_candidate_path(name, spread):
         assert batch.end_time_s == pytest.approx(one.end_time_s)
         secondary += bool(one.secondary_contact_times_s)
     assert len({round(b.end_time_s, 3) for b in many}) > 1
+    assert secondary > 0  # later contacts, which the shapes must join Pymunk in time for
 
 
 def test_batched_fitness_equals_one_by_one_and_ranks_infeasible_candidates():
@@ -122,3 +123,33 @@ def test_grouping_changes_results_by_rounding_only():
     halves = problem.evaluate_many(vectors[:13]) + problem.evaluate_many(vectors[13:])
     np.testing.assert_allclose(halves, whole, rtol=0, atol=1e-6)  # mm
     assert sum(a == b for a, b in zip(whole, halves, strict=True)) >= len(whole) - 2
+
+
+def test_shapes_joining_only_when_near_loses_no_contact(monkeypatch):
+    """Shapes enter Pymunk's collision detection only while a pair is near; with them in
+    all the time (after the crash contact is released) every motion is the same."""
+    import pymrecon.simulation as simulation
+
+    scenario, problem, vectors = random_candidates("oblique_rear", 30, seed=11, spread=0.05)
+    runs = {}
+    for near_m in (simulation.NEAR_GAP_M, 1e9):
+        monkeypatch.setattr(simulation, "NEAR_GAP_M", near_m)
+        runs[near_m] = []
+        for v in vectors:
+            pre, impact = problem.space.decode(v)
+            crash = collide(scenario.vehicles, pre, impact)
+            if crash.feasible:
+                runs[near_m].append(
+                    simulate_motion(
+                        body_starts(scenario.vehicles, crash),
+                        scenario.scene,
+                        scenario.simulation,
+                        contact_restitution=impact.restitution,
+                        contact_friction=impact.secondary_friction,
+                    )
+                )
+    gated, always = runs.values()
+    assert sum(bool(m.secondary_contact_times_s) for m in always) >= 5
+    for g, a in zip(gated, always, strict=True):
+        assert g.secondary_contact_times_s == a.secondary_contact_times_s
+        np.testing.assert_allclose(g.rest_position_m, a.rest_position_m, rtol=0, atol=1e-9)
