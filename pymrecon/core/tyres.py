@@ -1,10 +1,14 @@
 """Locked-wheel tyre friction and aerodynamic drag of sliding vehicles (paper section 2.4).
 
-Plain numpy on arrays of N bodies, so the same kernel serves one crash or a population.
-Each of the four wheels carries Coulomb friction mu*m*g/4 opposite to the velocity of its
-contact point. Near standstill the force is capped at what would stop the wheel's contact
-point within one step (a quarter of the effective mass there, 1 / (1/m + |r|^2/J)), so a
-vehicle comes to a clean rest instead of jittering.
+Plain numpy on arrays of N bodies. Each of the four wheels carries Coulomb friction
+mu*m*g/4 opposite to the velocity of its contact point. Near standstill the force is capped
+at what would stop the wheel's contact point within one step (a quarter of the effective
+mass there, 1 / (1/m + |r|^2/J)), so a vehicle comes to a clean rest instead of jittering.
+
+:func:`chassis_forces` and :func:`at_rest` are the readable statement of the physics; the
+simulation runs the compiled per-step kernel (pymrecon.core.kernel), which the tests hold
+to them. The constants (wheel positions, cap masses, aero coefficients, the yaw
+deceleration of a spin) are computed here for both.
 """
 
 from __future__ import annotations
