@@ -329,7 +329,7 @@ def test_repair_evaluates_only_physical_candidates_inside_the_bounds():
             replace(settings, **overrides),
             evaluate_many,
             penalty_mm=PENALTY_MM,
-            feasible=problem.feasible,
+            feasible=problem.feasible_many,
         )
 
     plain = run(repair_tries=0)
@@ -354,7 +354,7 @@ def test_resume_with_repair_continues_as_the_uninterrupted_run():
             settings,
             _fake_fitness,
             penalty_mm=PENALTY_MM,
-            feasible=problem.feasible,
+            feasible=problem.feasible_many,
             **kwargs,
         )
 

@@ -20,14 +20,18 @@ from numba import njit
 from numpy.typing import NDArray
 
 #: Columns of the per-body constants array of :func:`step`.
-WHEELS = slice(0, 8)  #: FL, FR, RL, RR wheel (x, y), body axes, m
+WHEEL_0 = 0  #: FL, FR, RL, RR wheel (x, y), body axes, m: columns 0 to 7
 WHEEL_FRICTION = 8  #: mu m g / 4 of one wheel, N
-CAP = slice(9, 13)  #: each wheel's quarter effective mass / dt, kg/s
-AERO = slice(13, 16)  #: b_Ax, b_Ay (N s/m), b_Az (N m s)
+CAP_0 = 9  #: each wheel's quarter effective mass / dt, kg/s: columns 9 to 12
+AERO_U, AERO_V, AERO_YAW = 13, 14, 15  #: b_Ax, b_Ay (N s/m), b_Az (N m s)
 SPEED_THRESHOLD = 16  #: at rest below this speed, m/s ...
 YAW_THRESHOLD = 17  #: ... and this yaw rate, rad/s
-BOX = slice(18, 22)  #: the outline: centre (x, y) in body axes, half length, half width, m
+BOX_X, BOX_Y, HALF_LENGTH, HALF_WIDTH = 18, 19, 20, 21  #: the outline (centre in body axes), m
 N_CONSTANTS = 22
+WHEELS = slice(WHEEL_0, WHEEL_0 + 8)
+CAP = slice(CAP_0, CAP_0 + 4)
+AERO = slice(AERO_U, AERO_YAW + 1)
+BOX = slice(BOX_X, HALF_WIDTH + 1)
 
 #: Slots of the ``counts`` output of :func:`step`.
 DONE, STOPPED, CHANGED = 0, 1, 2
@@ -37,7 +41,7 @@ DONE, STOPPED, CHANGED = 0, 1, 2
 def _reach(k: NDArray[np.float64], ux: float, uy: float, nx: float, ny: float) -> float:
     """How far a body's rectangle (constants ``k``, x axis (ux, uy)) reaches from its
     centre along n."""
-    return k[20] * abs(ux * nx + uy * ny) + k[21] * abs(ux * ny - uy * nx)
+    return k[HALF_LENGTH] * abs(ux * nx + uy * ny) + k[HALF_WIDTH] * abs(ux * ny - uy * nx)
 
 
 @njit(cache=True, nogil=True)
@@ -57,8 +61,8 @@ def outline_gap(
     rectangles (separating-axis test): > 0 apart, <= 0 touching or overlapping. Never more
     than their true distance. Bodies at (x, y), x axis (u, v) = (cos, sin) of the heading,
     constants k."""
-    dx = (xj + uj * kj[18] - vj * kj[19]) - (xi + ui * ki[18] - vi * ki[19])
-    dy = (yj + vj * kj[18] + uj * kj[19]) - (yi + vi * ki[18] + ui * ki[19])
+    dx = (xj + uj * kj[BOX_X] - vj * kj[BOX_Y]) - (xi + ui * ki[BOX_X] - vi * ki[BOX_Y])
+    dy = (yj + vj * kj[BOX_X] + uj * kj[BOX_Y]) - (yi + vi * ki[BOX_X] + ui * ki[BOX_Y])
     gap = -np.inf
     for nx, ny in ((ui, vi), (-vi, ui), (uj, vj), (-vj, uj)):
         reach = _reach(ki, ui, vi, nx, ny) + _reach(kj, uj, vj, nx, ny)
@@ -130,16 +134,16 @@ def step(
         moving[c] += 1
         u = cos * vx + sin * vy  # body axes
         v = cos * vy - sin * vx
-        fu = -k[13] * u
-        fv = -k[14] * v
-        torque = -k[15] * omega
+        fu = -k[AERO_U] * u
+        fv = -k[AERO_V] * v
+        torque = -k[AERO_YAW] * omega
         for w in range(4):
-            x, y = k[2 * w], k[2 * w + 1]
+            x, y = k[WHEEL_0 + 2 * w], k[WHEEL_0 + 2 * w + 1]
             cu = u - omega * y  # the wheel's contact-point velocity
             cv = v + omega * x
             # Coulomb friction per unit contact speed, capped near rest at what stops the
             # point within one step (1e-300 keeps a resting wheel at 0 / 0)
-            scale = min(k[WHEEL_FRICTION] / (np.sqrt(cu * cu + cv * cv) + 1e-300), k[9 + w])
+            scale = min(k[WHEEL_FRICTION] / (np.sqrt(cu * cu + cv * cv) + 1e-300), k[CAP_0 + w])
             fu -= scale * cu
             fv -= scale * cv
             torque -= scale * (x * cv - y * cu)

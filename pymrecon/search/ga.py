@@ -52,8 +52,8 @@ LOGBOOK_COLUMNS = (
 )
 #: Maps a list of gene vectors to their fitness values (mm), in order.
 EvaluateMany = Callable[[list[list[float]]], list[float]]
-#: Whether a gene vector's impact is physical (cheap: no simulation).
-Feasible = Callable[[list[float]], bool]
+#: Whether each gene vector's impact is physical (cheap: no simulation), in order.
+Feasible = Callable[[list[list[float]]], list[bool]]
 
 
 @dataclass(frozen=True)
@@ -264,19 +264,25 @@ def run_ga(
     checks = 0
     start = time.perf_counter()
 
-    def repaired(ind: Any, redraw: Callable[[], Any]) -> Any:
-        """``ind``, or else the first physical of up to ``repair_tries`` redraws (else the
-        last redraw: the graded penalty still ranks it)."""
+    def repaired(individuals: list[Any], redraws: Sequence[Callable[[], Any]]) -> list[Any]:
+        """Each individual, or else the first physical of up to ``repair_tries`` redraws
+        (else the last redraw: the graded penalty still ranks it). The first checks are
+        made together; redraws, which use the generator, follow in order."""
         nonlocal checks
         if feasible is None:
-            return ind
-        for attempt in range(settings.repair_tries + 1):
-            if attempt:
+            return individuals
+        physical = feasible([list(ind) for ind in individuals])
+        checks += len(individuals)
+        out = []
+        for ind, ok, redraw in zip(individuals, physical, redraws, strict=True):
+            for _ in range(settings.repair_tries):
+                if ok:
+                    break
                 ind = redraw()
-            checks += 1
-            if feasible(list(ind)):
-                break
-        return ind
+                checks += 1
+                ok = feasible([list(ind)])[0]
+            out.append(ind)
+        return out
 
     def drawn() -> Any:
         return Individual(
@@ -337,7 +343,7 @@ def run_ga(
     if resume is None:
         population = [drawn() for _ in range(settings.population)]
         if settings.repair_tries:
-            population = [repaired(ind, drawn) for ind in population]
+            population = repaired(population, [drawn] * len(population))
         gen = 0
         entry = record(gen, evaluate(population))
     else:
@@ -394,7 +400,7 @@ def run_ga(
             children.append(mutated(parent, sigma))
             recipes.append(partial(mutated, parent, sigma))
         if settings.repair_tries:
-            children = [repaired(c, r) for c, r in zip(children, recipes, strict=True)]
+            children = repaired(children, recipes)
         population = elites + children
         entry = record(gen, evaluate(population))
         if on_generation is not None:

@@ -16,7 +16,7 @@ import numpy as np
 
 from pymrecon.batch import simulate_many
 from pymrecon.core.impact import ImpactStatus
-from pymrecon.crash import Crash, collide, collide_many
+from pymrecon.crash import Crash, collide_many
 from pymrecon.errors import InputError
 from pymrecon.forward import (
     ForwardResult,
@@ -122,10 +122,18 @@ class ReconstructionProblem:
         force_kn = abs(both[0].peak_force_n - both[1].peak_force_n) / 1000.0
         return math.hypot(energy_mm, s.crush_force_weight_mm_per_kn * force_kn)
 
+    def feasible_many(self, vectors: Sequence[Sequence[float]]) -> list[bool]:
+        """Whether each candidate's impact is physical (analytic, all at once: nothing is
+        simulated)."""
+        decoded = [self.space.decode(v) for v in vectors]
+        crashes = collide_many(
+            self.scenario.vehicles, [pre for pre, _ in decoded], [imp for _, imp in decoded]
+        )
+        return [c.feasible for c in crashes]
+
     def feasible(self, vector: Sequence[float]) -> bool:
-        """Whether a candidate's impact is physical (analytic: nothing is simulated)."""
-        pre, impact = self.space.decode(vector)
-        return collide(self.scenario.vehicles, pre, impact).feasible
+        """Whether one candidate's impact is physical."""
+        return self.feasible_many([vector])[0]
 
     def evaluate(self, vector: Sequence[float]) -> float:
         """Fitness of one candidate, mm."""

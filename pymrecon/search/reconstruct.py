@@ -87,7 +87,7 @@ def reconstruct(
                 settings,
                 evaluate_many,
                 penalty_mm=PENALTY_MM,
-                feasible=problem.feasible,
+                feasible=problem.feasible_many,
                 progress=progress,
                 should_stop=should_stop,
                 resume=resume["ga"] if resume else None,
