@@ -274,6 +274,7 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
         crossover_fraction=args.crossover_fraction,
         threshold_mm=args.threshold_mm,
         refine_evaluations=0 if args.no_refine else args.refine_evaluations,
+        placement=False if args.no_placement else None,
     )
     if args.workers < 1:
         raise InputError("--workers", f"must be at least 1, got {args.workers}")
@@ -441,6 +442,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rec.add_argument(
         "--no-refine", action="store_true", help="the GA alone, as in the paper (no refinement)"
+    )
+    rec.add_argument(
+        "--no-placement",
+        action="store_true",
+        help="search the collision place and the common heading like other genes, instead "
+        "of moving each candidate to its best fit (see README)",
     )
     rec.add_argument(
         "--workers",

@@ -179,7 +179,7 @@ class SearchSpace:
     "A.part_m", "collision_x_m", "restitution") and the search settings given."""
 
     bounds: dict[str, Bound] = field(default_factory=dict)
-    settings: dict[str, float | int] = field(default_factory=dict)
+    settings: dict[str, float | int | bool] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

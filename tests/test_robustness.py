@@ -174,17 +174,16 @@ def test_a_killed_worker_does_not_lose_the_run(tmp_path, monkeypatch):
     clean = reconstruct(scenario, cfg, workers=2).to_dict()
     marker = tmp_path / "kill-one-worker"
     marker.write_text("")
-    original = ReconstructionProblem.evaluate_many
+    original = ReconstructionProblem._scored_many  # what every evaluation of a chunk calls
 
-    def dying(self, vectors):
+    def dying(self, vectors, placed):
         try:
             marker.unlink()  # the first chunk after the marker appears kills its worker
         except FileNotFoundError:
-            return original(self, vectors)
+            return original(self, vectors, placed)
         os._exit(1)
 
-    dying.__name__ = dying.__qualname__ = "evaluate_many"  # how the bound method pickles
-    monkeypatch.setattr(ReconstructionProblem, "evaluate_many", dying)
+    monkeypatch.setattr(ReconstructionProblem, "_scored_many", dying)
     faulty = reconstruct(scenario, cfg, workers=2).to_dict()
     assert not marker.exists()  # a worker really died
     clean.pop(EXECUTION_KEY)

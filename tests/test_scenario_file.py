@@ -92,6 +92,7 @@ BAD = [
         "search.bounds.A.speed_kmh: low (90) is greater than high (30)",
     ),
     ("search.population", 10.5, "search.population: must be a whole number"),
+    ("search.placement", "yes", "search.placement: must be true or false, got 'yes'"),
     ("evidence.A.front_m", [1.0, "x"], "evidence.A.front_m: must be a number"),
     ("evidnce", {}, "evidnce: unknown key; did you mean 'evidence'?"),
 ]

@@ -73,7 +73,7 @@ def main() -> None:
                 ),
             )
             wall = time.perf_counter() - start
-            physical = sum(row[-1] < PENALTY_MM for row in last["cache"])
+            physical = sum(row[len(result.space)] < PENALTY_MM for row in last["cache"])
             err = result.truth_error()
             rows.append((result.best.fitness_mm, result.evaluations, physical))
             print(

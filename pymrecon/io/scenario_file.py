@@ -59,6 +59,7 @@ SEARCH_SETTINGS = {
     "tournament_size": int,
     "child_mutation": float,
     "repair_tries": int,
+    "placement": bool,
     "hall_of_fame_size": int,
     "evaluation_spaces": int,
     "refine_evaluations": int,
@@ -123,6 +124,12 @@ class _Table:
             return value
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.error(key, f"must be a whole number, got {_show(value)}")
+        return value
+
+    def boolean(self, key: str) -> bool:
+        value = self.raw(key)
+        if not isinstance(value, bool):
+            raise self.error(key, f"must be true or false, got {_show(value)}")
         return value
 
     def text(self, key: str, default: Any = _MISSING) -> Any:
@@ -448,10 +455,13 @@ def _bound(t: _Table, key: str) -> Bound:
 
 def _search(t: _Table, vehicles: tuple[Vehicle, ...]) -> SearchSpace:
     t.expect(*SEARCH_SETTINGS, "bounds")
-    settings: dict[str, float | int] = {}
+    settings: dict[str, float | int | bool] = {}
     for key, kind in SEARCH_SETTINGS.items():
         if t.has(key):
-            settings[key] = t.integer(key) if kind is int else t.number(key)
+            if kind is bool:
+                settings[key] = t.boolean(key)
+            else:
+                settings[key] = t.integer(key) if kind is int else t.number(key)
     bounds: dict[str, Bound] = {}
     bt = t.table("bounds", required=False)
     if bt is not None:

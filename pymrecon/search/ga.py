@@ -52,6 +52,9 @@ LOGBOOK_COLUMNS = (
 )
 #: Maps a list of gene vectors to their fitness values (mm), in order.
 EvaluateMany = Callable[[list[list[float]]], list[float]]
+#: Maps a list of gene vectors to (fitness mm, moved gene vector) pairs, in order: each
+#: candidate is scored where the evaluation moved it (placement), and moves there.
+EvaluateMoved = Callable[[list[list[float]]], list[tuple[float, list[float]]]]
 #: Whether each gene vector's impact is physical (cheap: no simulation), in order.
 Feasible = Callable[[list[list[float]]], list[bool]]
 
@@ -75,6 +78,10 @@ class SearchSettings:
     #: Redraws of a candidate whose impact is not physical (initial draw or child), before
     #: it is evaluated; 0 evaluates every candidate as drawn.
     repair_tries: int = 20
+    #: Move each simulated candidate to the collision place and common heading turn, inside
+    #: the bounds, that fit its rest positions best (exact on a uniform road: no extra
+    #: simulation; see pymrecon.search.placement). False searches them like other genes.
+    placement: bool = True
     hall_of_fame_size: int = 10
     #: Pymunk spaces each batch of candidates is split into, one per worker at a time. Fixed
     #: by the settings, not by the worker count, so the worker count cannot change a result.
@@ -211,7 +218,7 @@ def select_rank_sus(population: Sequence[Any], k: int, rng: random.Random) -> li
 def run_ga(
     space: GeneSpace,
     settings: SearchSettings,
-    evaluate_many: EvaluateMany,
+    evaluate_many: EvaluateMany | EvaluateMoved,
     *,
     penalty_mm: float,
     feasible: Feasible | None = None,
@@ -220,7 +227,8 @@ def run_ga(
     should_stop: Callable[[], bool] | None = None,
     resume: dict[str, Any] | None = None,
 ) -> GAOutcome:
-    """Evolve a population over ``space``; ``evaluate_many`` scores gene vectors.
+    """Evolve a population over ``space``; ``evaluate_many`` scores gene vectors (and, if
+    it returns (fitness, genes) pairs, moves each candidate to its returned genes).
 
     After every generation ``on_generation`` receives a JSON-ready snapshot of the whole
     state (population, hall of fame, logbook, cache and the generator's state); ``resume``
@@ -259,7 +267,8 @@ def run_ga(
     )
     logbook = tools.Logbook()
     logbook.header = list(LOGBOOK_COLUMNS)
-    cache: dict[tuple[float, ...], float] = {}
+    #: genes -> (fitness, the genes the evaluation moved them to)
+    cache: dict[tuple[float, ...], tuple[float, tuple[float, ...]]] = {}
     evaluations = 0
     checks = 0
     start = time.perf_counter()
@@ -310,9 +319,12 @@ def run_ga(
         fresh = list(dict.fromkeys(tuple(ind) for ind in todo if tuple(ind) not in cache))
         if fresh:
             for key, value in zip(fresh, evaluate_many([list(k) for k in fresh]), strict=True):
-                cache[key] = float(value)
+                fitness, moved = value if isinstance(value, tuple) else (value, key)
+                cache[key] = (float(fitness), tuple(map(float, moved)))
         for ind in todo:
-            ind.fitness.values = (cache[tuple(ind)],)
+            fitness, moved = cache[tuple(ind)]
+            ind[:] = moved
+            ind.fitness.values = (fitness,)
         evaluations += len(fresh)
         return len(fresh)
 
@@ -334,7 +346,11 @@ def run_ga(
             "hall_of_fame": rows_of(hof),
             "logbook": [dict(e) for e in logbook],
             "rng": _rng_state(rng),
-            "cache": [[*key, value] for key, value in cache.items()],
+            # genes, fitness, then the moved genes when the evaluation moved them
+            "cache": [
+                [*key, fitness, *(moved if moved != key else ())]
+                for key, (fitness, moved) in cache.items()
+            ],
             "evaluations": evaluations,
             "feasibility_checks": checks,
             "elapsed_s": time.perf_counter() - start,
@@ -354,7 +370,13 @@ def run_ga(
         for row in resume["logbook"]:
             logbook.record(**row)
         rng.setstate((resume["rng"][0], tuple(resume["rng"][1]), resume["rng"][2]))
-        cache.update({tuple(row[:-1]): float(row[-1]) for row in resume["cache"]})
+        n = len(space)
+        cache.update(
+            {
+                tuple(row[:n]): (float(row[n]), tuple(row[n + 1 :] or row[:n]))
+                for row in resume["cache"]
+            }
+        )
         evaluations = int(resume["evaluations"])
         checks = int(resume.get("feasibility_checks", 0))
         start = time.perf_counter() - float(resume["elapsed_s"])

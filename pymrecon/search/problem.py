@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -27,6 +28,7 @@ from pymrecon.forward import (
 )
 from pymrecon.scenario import RestEvidence, Scenario
 from pymrecon.search.genes import GeneSpace
+from pymrecon.search.placement import Placement
 from pymrecon.severity import VehicleCrush, crush_of
 
 #: Fitness of a non-physical candidate, mm (10 km: worse than any rest error in a scene),
@@ -69,6 +71,10 @@ class ReconstructionProblem:
                 "evidence", "a reconstruction needs the measured rest positions", scenario.source
             )
         return cls(scenario, GeneSpace.from_scenario(scenario), scenario.evidence)
+
+    @cached_property
+    def placement(self) -> Placement:
+        return Placement.of(self.space, self.evidence)
 
     def forward(self, vector: Sequence[float]) -> ForwardResult:
         pre, impact = self.space.decode(vector)
@@ -147,6 +153,20 @@ class ReconstructionProblem:
         """Fitness of a chunk of candidates, their motions simulated together in one Pymunk
         space (the unit of work sent to an executor); equal to :meth:`evaluate_each` to
         rounding."""
+        return [fitness for fitness, _ in self._scored_many(vectors, placed=False)]
+
+    def evaluate_placed_many(
+        self, vectors: Sequence[Sequence[float]]
+    ) -> list[tuple[float, list[float]]]:
+        """Like :meth:`evaluate_many`, each candidate first moved to the collision place
+        and common heading turn, within the bounds, whose rest positions fit the evidence
+        best (see :mod:`pymrecon.search.placement`; no further simulation). Returns the
+        fitness and the moved gene vector of each candidate."""
+        return self._scored_many(vectors, placed=True)
+
+    def _scored_many(
+        self, vectors: Sequence[Sequence[float]], placed: bool
+    ) -> list[tuple[float, list[float]]]:
         s = self.scenario
         decoded = [self.space.decode(v) for v in vectors]
         impacts = [impact for _, impact in decoded]
@@ -159,7 +179,10 @@ class ReconstructionProblem:
             contact_restitution=[impacts[i].restitution for i in physical],
             contact_friction=[impacts[i].secondary_friction for i in physical],
         )
-        out = [PENALTY_MM * (1.0 + infeasibility(c)) for c in crashes]
+        out = [
+            (PENALTY_MM * (1.0 + infeasibility(c)), list(v))
+            for c, v in zip(crashes, vectors, strict=True)
+        ]
         if not rests:
             return out
         all_markers = rest_markers(
@@ -167,6 +190,10 @@ class ReconstructionProblem:
             np.stack([r.rest_position_m for r in rests]),
             np.stack([r.rest_heading_rad for r in rests]),
         )
-        for i, rest, markers in zip(physical, rests, all_markers, strict=True):
-            out[i] = self.score_rest(markers, rest.time_limit_reached, crashes[i], vectors[i])
+        moved = [list(vectors[i]) for i in physical]
+        if placed:
+            all_markers, moved = self.placement.place(all_markers, moved)
+        for i, rest, markers, vector in zip(physical, rests, all_markers, moved, strict=True):
+            fitness = self.score_rest(markers, rest.time_limit_reached, crashes[i], vector)
+            out[i] = (fitness, vector)
         return out

@@ -14,7 +14,7 @@ from typing import Any
 
 from pymrecon.errors import InputError
 from pymrecon.scenario import Scenario
-from pymrecon.search.ga import EvaluateMany, SearchSettings, rows_of, run_ga
+from pymrecon.search.ga import SearchSettings, rows_of, run_ga
 from pymrecon.search.problem import PENALTY_MM, ReconstructionProblem
 from pymrecon.search.refine import refine_cmaes
 from pymrecon.search.result import ReconstructionResult, Solution
@@ -35,18 +35,24 @@ def settings_from_scenario(scenario: Scenario, **overrides: Any) -> SearchSettin
 
 
 def chunked_evaluator(
-    problem: ReconstructionProblem, executor: Executor | WorkerPool | None, chunks: int
-) -> EvaluateMany:
+    problem: ReconstructionProblem,
+    executor: Executor | WorkerPool | None,
+    chunks: int,
+    placed: bool = False,
+) -> Any:
     """Score candidates in ``chunks`` consecutive chunks, each simulated in a Pymunk space
     of its own, on the executor's workers (or here, when there is none). The chunks depend
-    on ``chunks`` only, so the results do not depend on the executor or its workers."""
+    on ``chunks`` only, so the results do not depend on the executor or its workers.
+    Returns an :data:`EvaluateMany`, or with ``placed`` an :data:`EvaluateMoved` (the
+    candidates moved to their best placement)."""
+    method = problem.evaluate_placed_many if placed else problem.evaluate_many
 
-    def evaluate_many(vectors: list[list[float]]) -> list[float]:
+    def evaluate_many(vectors: list[list[float]]) -> list[Any]:
         n = max(1, min(chunks, len(vectors)))
         bounds = [round(i * len(vectors) / n) for i in range(n + 1)]
         parts = [vectors[bounds[i] : bounds[i + 1]] for i in range(n)]
         mapper = executor.map if executor is not None else map
-        return [f for part in mapper(problem.evaluate_many, parts) for f in part]
+        return [f for part in mapper(method, parts) for f in part]
 
     return evaluate_many
 
@@ -85,7 +91,9 @@ def reconstruct(
             outcome = run_ga(
                 problem.space,
                 settings,
-                evaluate_many,
+                chunked_evaluator(
+                    problem, executor, settings.evaluation_spaces, settings.placement
+                ),
                 penalty_mm=PENALTY_MM,
                 feasible=problem.feasible_many,
                 progress=progress,

@@ -1,0 +1,81 @@
+"""Placement: each simulated candidate moved to the collision place and common heading turn
+that fit its rest positions best.
+
+On a road with the same friction everywhere, shifting the collision place shifts the whole
+motion, and turning both headings about it turns the whole motion (when the contact plane
+is a vehicle's face, which turns with it). So one simulation also tells the rest positions
+of every shifted and turned copy of the candidate: the search can take the best copy
+inside the bounds for free (a Lamarckian step; see :mod:`pymrecon.core.rigid_fit`). With a
+contact normal fixed in the global frame only the shift is used.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pymrecon.core.rigid_fit import best_rigid_fit, rotate
+from pymrecon.scenario import VEHICLE_KEYS, RestEvidence
+from pymrecon.search.genes import GeneSpace
+
+HEADINGS = tuple(f"{k}.heading_deg" for k in VEHICLE_KEYS)
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Which genes move a candidate rigidly, and the measured rest points to fit."""
+
+    space: GeneSpace
+    target_m: NDArray[np.float64]  #: (4, 2) measured rest markers, vehicle by vehicle
+    turns: bool  #: whether both headings may turn together
+
+    @classmethod
+    def of(cls, space: GeneSpace, evidence: Sequence[RestEvidence]) -> Placement:
+        names = space.names
+        turns = isinstance(space.impact.contact_normal, str) and all(h in names for h in HEADINGS)
+        target = np.array([p for e in evidence for p in e.points()], dtype=float)
+        return cls(space, target, turns)
+
+    def place(
+        self, markers_m: NDArray[np.float64], vectors: Sequence[Sequence[float]]
+    ) -> tuple[NDArray[np.float64], list[list[float]]]:
+        """Rest markers (K, 2, 2, 2) and gene vectors of K candidates, moved to their best
+        placement within the bounds."""
+        names = self.space.names
+        vec = np.array(vectors, dtype=float)
+        k = len(vec)
+        low, high = self.space.low, self.space.high
+        pivot = np.empty((k, 2))
+        shift_low, shift_high = np.zeros((k, 2)), np.zeros((k, 2))
+        for axis, name in enumerate(("collision_x_m", "collision_y_m")):
+            if name in names:
+                i = names.index(name)
+                pivot[:, axis] = vec[:, i]
+                shift_low[:, axis] = low[i] - vec[:, i]
+                shift_high[:, axis] = high[i] - vec[:, i]
+            else:
+                pivot[:, axis] = self.space.fixed[name]
+        turn_low, turn_high = np.zeros(k), np.zeros(k)
+        if self.turns:
+            turn_low, turn_high = np.full(k, -np.inf), np.full(k, np.inf)
+            for name in HEADINGS:
+                i = names.index(name)
+                turn_low = np.maximum(turn_low, np.radians(low[i] - vec[:, i]))
+                turn_high = np.minimum(turn_high, np.radians(high[i] - vec[:, i]))
+        points = markers_m.reshape(k, 4, 2)
+        turn, shift, _ = best_rigid_fit(
+            points, self.target_m, pivot, turn_low, turn_high, shift_low, shift_high
+        )
+        moved = rotate(points - pivot[:, None, :], turn) + (pivot + shift)[:, None, :]
+        for axis, name in enumerate(("collision_x_m", "collision_y_m")):
+            if name in names:
+                i = names.index(name)
+                vec[:, i] = np.clip(vec[:, i] + shift[:, axis], low[i], high[i])
+        if self.turns:
+            for name in HEADINGS:
+                i = names.index(name)
+                vec[:, i] = np.clip(vec[:, i] + np.degrees(turn), low[i], high[i])
+        return moved.reshape(markers_m.shape), vec.tolist()
