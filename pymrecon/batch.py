@@ -112,27 +112,23 @@ def simulate_many(
             order = by_id[np.searchsorted(body_ids, ids, sorter=by_id)]
             cand = order // 2
             stepper = Stepper(pairs, constants, dt, order, cand, k)
-        raw = stepper.state()
-        if stepper.forces(raw) or step >= max_steps:
-            moving = stepper.moving  # -1: candidate gone, 0: at rest, else still moving
-            if step >= max_steps:
-                limit_hit[moving > 0] = True
-                done = moving >= 0
-            else:
-                done = moving == 0
-            # both vehicles of these candidates rest: record, remove
-            finished = np.flatnonzero(done[cand])
-            state = raw[finished][:, BATCH_READ]
-            rest_pos[order[finished]] = state[:, 0:2] - offsets[cand[finished]]
-            rest_heading[order[finished]] = state[:, 2]
-            end_time[done] = step * dt
-            pairs.remove(order[finished].tolist())
-            if len(finished) == len(order):
-                break
-            stepper = None
-            continue  # read the remaining bodies again, in their new order
-        stepper.advance(step)
-        step += 1
+        step, raw, _ = stepper.run(step, max_steps)  # until a candidate rests, or the limit
+        moving = stepper.moving  # -1: candidate gone, 0: at rest, else still moving
+        if step >= max_steps:
+            limit_hit[moving > 0] = True
+            done = moving >= 0
+        else:
+            done = moving == 0
+        # both vehicles of these candidates rest: record, remove
+        finished = np.flatnonzero(done[cand])
+        state = raw[finished][:, BATCH_READ]
+        rest_pos[order[finished]] = state[:, 0:2] - offsets[cand[finished]]
+        rest_heading[order[finished]] = state[:, 2]
+        end_time[done] = step * dt
+        pairs.remove(order[finished].tolist())
+        if len(finished) == len(order):
+            break
+        stepper = None  # read the remaining bodies again, in their new order
 
     return [
         BatchRest(

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 import pymunk
@@ -77,6 +78,97 @@ def _probe_batch_layout() -> tuple[NDArray[np.intp], NDArray[np.intp]]:
 #: raw_read[:, BATCH_READ] is (x, y, angle, vx, vy, omega); raw_write[:, BATCH_WRITE] is
 #: (fx, fy, torque).
 BATCH_READ, BATCH_WRITE = _probe_batch_layout()
+
+
+class DirectChipmunk:
+    """The Chipmunk calls that ``pymunk.batch`` and ``Space.step`` make each step, with
+    their arguments built once: about 8 us less Python per step. A step through it skips
+    only what this module never needs (adding or removing inside a step, post-step
+    callbacks, the mass check of bodies just added). It uses Pymunk internals, so
+    :func:`_probe_direct` checks it against the public calls at import and
+    :data:`DIRECT` falls back to them if anything differs.
+    """
+
+    def __init__(self, space: pymunk.Space, read: batch.Buffer, write: batch.Buffer) -> None:
+        from pymunk._chipmunk_cffi import ffi, lib
+
+        self._ffi, self._lib, self._space = ffi, lib, space._space
+        self._read_arr, self._write_arr = read._float_arr, write._float_arr
+        self._write_num = write._float_arr.num
+        self._get_data = self._batched(ffi, READ_FIELDS, read)
+        self._set_data = self._batched(ffi, WRITE_FIELDS, write)
+        self._get_fn = ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched")
+        self._set_fn = ffi.addressof(lib, "pmSpaceBodySetIteratorFuncBatched")
+        self._view: NDArray[np.float64] | None = None
+        self._view_of: object = None
+
+    @staticmethod
+    def _batched(ffi: object, fields: batch.BodyFields, buffer: batch.Buffer) -> object:
+        data = ffi.new("pmBatchedData *")  # type: ignore[attr-defined]
+        data.fields = fields.value
+        data.floatArray = buffer._float_arr
+        data.intArray = buffer._int_arr
+        return data
+
+    def read(self) -> NDArray[np.float64]:
+        """(N, 6) raw state of every body (a view, valid until the next read)."""
+        arr = self._read_arr
+        arr.num = 0
+        self._lib.cpSpaceEachBody(self._space, self._get_fn, self._get_data)
+        if self._view is None or arr.arr != self._view_of or self._view.size != arr.num:
+            size = self._ffi.sizeof("cpFloat") * arr.num
+            self._view = np.frombuffer(self._ffi.buffer(arr.arr, size), dtype=float)
+            self._view = self._view.reshape(-1, 6)
+            self._view_of = arr.arr
+        return self._view
+
+    def write(self) -> None:
+        """Apply the write buffer (force and torque) to every body."""
+        self._write_arr.num = 0
+        self._lib.cpSpaceEachBody(self._space, self._set_fn, self._set_data)
+        self._write_arr.num = self._write_num
+
+    def step(self, dt: float) -> None:
+        self._lib.cpSpaceStep(self._space, dt)
+
+
+def _probe_direct() -> bool:
+    """Whether :class:`DirectChipmunk` reads, writes and steps exactly like the public calls
+    on this Pymunk (two colliding bodies, a few steps each way)."""
+
+    def run(direct: bool) -> list[float]:
+        space = pymunk.Space()
+        space.gravity = (0.0, 0.0)
+        for x, vx in ((0.0, 3.0), (2.5, -1.0)):
+            body = pymunk.Body(2.0, 3.0)
+            body.position, body.velocity, body.angular_velocity = (x, 0.1), (vx, 0.2), 0.5
+            space.add(body, pymunk.Poly.create_box(body, (2.0, 1.0)))
+        read, write = batch.Buffer(), batch.Buffer()
+        forces = np.array([[1.0, -2.0, 0.5], [-1.5, 0.5, -0.25]])
+        write.set_float_buf(forces)
+        fast = DirectChipmunk(space, read, write) if direct else None
+        out: list[float] = []
+        for _ in range(40):
+            if fast is not None:
+                out += fast.read().ravel().tolist()
+                fast.write()
+                fast.step(0.01)
+            else:
+                read.clear()
+                batch.get_space_bodies(space, READ_FIELDS, read)
+                out += np.frombuffer(read.float_buf(), dtype=float).tolist()
+                batch.set_space_bodies(space, WRITE_FIELDS, write)
+                space.step(0.01)
+        return out
+
+    try:
+        return run(True) == run(False)
+    except Exception:  # any change of Pymunk's internals: use the public calls
+        return False
+
+
+#: Whether steppers call Chipmunk directly (else through pymunk.batch and Space.step).
+DIRECT = _probe_direct()
 
 
 @dataclass(frozen=True)
@@ -198,12 +290,17 @@ def add_vehicle(
     body.angle = float(start.heading_rad)
     body.velocity = (float(start.velocity_mps[0]), float(start.velocity_mps[1]))
     body.angular_velocity = float(start.yaw_rate_radps)
-    shape = pymunk.Poly(body, [tuple(p) for p in vehicle.outline_local().tolist()])
+    shape = pymunk.Poly(body, _outline(vehicle))
     shape.elasticity = float(restitution)
     shape.friction = float(friction)
     shape.collision_type = VEHICLE_COLLISION_TYPE
     space.add(body)
     return body, shape
+
+
+@cache
+def _outline(vehicle: Vehicle) -> list[tuple[float, float]]:
+    return [(x, y) for x, y in vehicle.outline_local().tolist()]
 
 
 @dataclass(frozen=True)
@@ -306,20 +403,8 @@ class Stepper:
         self._rows = np.empty(2 * n, dtype=np.intp)
         self._counts = np.zeros(3, dtype=np.intp)
         self._axes = np.empty((n, 2))
-
-    def state(self) -> NDArray[np.float64]:
-        """(N, 6) raw read of every body; columns BATCH_READ are x, y, angle, vx, vy, omega."""
-        self.read.clear()
-        batch.get_space_bodies(self.pairs.space, READ_FIELDS, self.read)
-        return np.frombuffer(self.read.float_buf(), dtype=float).reshape(-1, 6)
-
-    def forces(self, raw: NDArray[np.float64]) -> int:
-        """The forces of every body from its state ``raw``; bodies come to rest are held
-        still, pairs' shapes join or leave. Returns how many candidates have all bodies
-        at rest."""
-        counts = self._counts
-        kernel.step(
-            raw,
+        self._direct = DirectChipmunk(pairs.space, self.read, self.write) if DIRECT else None
+        self._kernel_args = (
             BATCH_READ,
             self.out,
             BATCH_WRITE,
@@ -332,9 +417,28 @@ class Stepper:
             self._near,
             self._gaps,
             self._rows,
-            counts,
+            self._counts,
             self._axes,
         )
+
+    def state(self) -> NDArray[np.float64]:
+        """(N, 6) raw read of every body; columns BATCH_READ are x, y, angle, vx, vy, omega
+        (valid until the next read)."""
+        if self._direct is not None:
+            return self._direct.read()
+        self.read.clear()
+        batch.get_space_bodies(self.pairs.space, READ_FIELDS, self.read)
+        return np.frombuffer(self.read.float_buf(), dtype=float).reshape(-1, 6)
+
+    def forces(self, raw: NDArray[np.float64]) -> int:
+        """The forces of every body from its state ``raw``; bodies come to rest are held
+        still, pairs' shapes join or leave. Returns how many candidates have all bodies
+        at rest."""
+        kernel.step(raw, *self._kernel_args)
+        return self._events()
+
+    def _events(self) -> int:
+        counts = self._counts
         stopped, changed = counts[kernel.STOPPED], counts[kernel.CHANGED]
         if stopped:
             self.pairs.stop(self.order[self._rows[:stopped]].tolist())
@@ -347,9 +451,43 @@ class Stepper:
 
     def advance(self, step: int) -> None:
         """Write the forces of :meth:`forces` and step the space."""
-        batch.set_space_bodies(self.pairs.space, WRITE_FIELDS, self.write)
         self.pairs.time = step * self.dt
+        if self._direct is not None:
+            self._direct.write()
+            self._direct.step(self.dt)
+            return
+        batch.set_space_bodies(self.pairs.space, WRITE_FIELDS, self.write)
         self.pairs.space.step(self.dt)
+
+    def run(self, step: int, max_steps: int) -> tuple[int, NDArray[np.float64], int]:
+        """:meth:`state`, :meth:`forces` and :meth:`advance` from ``step`` on, until a
+        candidate has every body at rest or ``max_steps`` is reached (the same steps, with
+        less Python per step). Returns that step, the state read there and the number of
+        candidates at rest."""
+        if self._direct is None:
+            while True:
+                raw = self.state()
+                done = self.forces(raw)
+                if done or step >= max_steps:
+                    return step, raw, done
+                self.advance(step)
+                step += 1
+        read, write, advance = self._direct.read, self._direct.write, self._direct.step
+        args, pairs, dt = self._kernel_args, self.pairs, self.dt
+        kernel_step = kernel.step
+        raw = read()
+        while True:
+            if kernel_step(raw, *args):
+                done = self._events()
+                if done:
+                    return step, raw, done
+            if step >= max_steps:
+                return step, raw, 0
+            write()
+            pairs.time = step * dt
+            advance(dt)
+            step += 1
+            raw = read()
 
 
 def simulate_motion(

@@ -7,13 +7,16 @@ Two kinds of population are timed, ``--generations`` batches of each (seed 0): a
 generation, drawn uniformly within the scenario's search bounds (about 40 % of it is not
 physical and costs no simulation; its motions vary most, so a few long ones set the number
 of steps), and a late generation, drawn about the scenario's known truth with a spread of
-2 % of each gene's range (what most of a search evaluates). Only physical candidates are
-counted as simulations. dt is the scenario's. Run it on an otherwise idle machine.
+2 % of each gene's range (what most of a search evaluates); and the generations a GA run
+(seed 1, repair and placement on) actually sent to simulation. Only physical candidates are
+counted as simulations. dt is the scenario's. Each time is the best of 5 runs; run it on
+an otherwise idle machine.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import resource
 import time
@@ -23,8 +26,9 @@ from pathlib import Path
 import numpy as np
 
 from pymrecon.io.scenario_file import load_scenario
+from pymrecon.search.ga import run_ga
 from pymrecon.search.problem import PENALTY_MM, ReconstructionProblem
-from pymrecon.search.reconstruct import chunked_evaluator
+from pymrecon.search.reconstruct import chunked_evaluator, settings_from_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -45,11 +49,37 @@ def populations(problem, truth, n, generations, rng):
     return {"first generation (uniform)": first, "late generation (2 % about the truth)": late}
 
 
+def search_generations(problem, population):
+    """The candidates each generation of a GA run (seed 1, the scenario's settings) sent
+    to simulation: what a reconstruction actually evaluates."""
+    batches = []
+
+    def record(vectors):
+        batches.append(vectors)
+        return problem.evaluate_placed_many(vectors)
+
+    settings = settings_from_scenario(
+        problem.scenario, seed=1, population=population, refine_evaluations=0
+    )
+    run_ga(
+        problem.space, settings, record, penalty_mm=PENALTY_MM, feasible=problem.feasible_many
+    )
+    return batches
+
+
+REPEATS = 5
+
+
 def timed(evaluate, batches) -> float:
-    start = time.perf_counter()
-    for b in batches:
-        evaluate(b)
-    return time.perf_counter() - start
+    """Seconds to evaluate all batches: the best of REPEATS runs (the least disturbed by
+    whatever else the machine does)."""
+    best = math.inf
+    for _ in range(REPEATS):
+        start = time.perf_counter()
+        for b in batches:
+            evaluate(b)
+        best = min(best, time.perf_counter() - start)
+    return best
 
 
 def main() -> None:
@@ -63,6 +93,8 @@ def main() -> None:
     truth = problem.space.encode(scenario.pre_impact, scenario.impact)
     rng = np.random.default_rng(0)
     kinds = populations(problem, truth, args.population, args.generations, rng)
+    search = search_generations(problem, args.population)
+    kinds[f"the {len(search)} generations of a GA run (seed 1)"] = search
     print(
         f"scenario {Path(args.scenario).name}, population {args.population}, "
         f"dt {scenario.simulation.dt_s * 1000:g} ms, {os.cpu_count()} cores"
@@ -81,7 +113,7 @@ def main() -> None:
             halves = timed(serial, batches)
             two = timed(parallel, batches)
             print(
-                f"{kind}: {physical} physical of {len(batches) * args.population}\n"
+                f"{kind}: {physical} physical of {sum(map(len, batches))}\n"
                 f"  batched, all in one space, one process: {physical / one_space:6.0f} /s\n"
                 f"  batched in two halves, one process:     {physical / halves:6.0f} /s\n"
                 f"  the two halves on 2 worker processes:   {physical / two:6.0f} /s "

@@ -87,8 +87,9 @@ def step(
     rows: NDArray[np.intp],
     counts: NDArray[np.intp],
     axes: NDArray[np.float64],
-) -> None:
-    """One step's work for the N bodies of a space.
+) -> int:
+    """One step's work for the N bodies of a space; returns the sum of the three counts
+    (0: nothing for the caller to do).
 
     Reads ``raw`` (x, y, angle, vx, vy, omega at ``read_cols``) and ``constants``
     (N, N_CONSTANTS); writes ``out`` (fx, fy, torque at ``write_cols``), zero for bodies at
@@ -175,3 +176,4 @@ def step(
     counts[DONE] = done
     counts[STOPPED] = stopped
     counts[CHANGED] = changed
+    return done + stopped + changed
