@@ -12,10 +12,12 @@ under forces). No deap or matplotlib here.
 
 from __future__ import annotations
 
+import ctypes
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
+from typing import Any
 
 import numpy as np
 import pymunk
@@ -101,6 +103,39 @@ class DirectChipmunk:
         self._set_fn = ffi.addressof(lib, "pmSpaceBodySetIteratorFuncBatched")
         self._view: NDArray[np.float64] | None = None
         self._view_of: object = None
+        self.loop: tuple[object, ...] | None = None  #: the arguments of kernel.run_steps
+        if COMPILED_LOOP:
+            self.loop = self._loop_arguments(ffi, lib, read, write)
+
+    def _loop_arguments(
+        self, ffi: Any, lib: Any, read: batch.Buffer, write: batch.Buffer
+    ) -> tuple[object, ...]:
+        def address(pointer: object) -> int:
+            return int(ffi.cast("uintptr_t", pointer))
+
+        def header(array: object) -> NDArray[np.int32]:  # pmFloatArray's int num, max
+            return np.frombuffer(ffi.buffer(array, 8), dtype=np.int32)
+
+        read_address = np.frombuffer(
+            ffi.buffer(read._float_arr, 16), dtype=np.uint64, offset=8, count=1
+        )
+        each_body, space_step = _chipmunk_pointers()
+        return (
+            each_body,
+            space_step,
+            address(self._space),
+            address(self._get_fn),
+            address(self._get_data),
+            address(self._set_fn),
+            address(self._set_data),
+            header(read._float_arr),
+            read_address,
+            header(write._float_arr),
+        )
+
+    def loop_address(self) -> int:
+        """Where the data of the current read view is (the ``address`` of run_steps)."""
+        return int(self._ffi.cast("uintptr_t", self._view_of))
 
     @staticmethod
     def _batched(ffi: object, fields: batch.BodyFields, buffer: batch.Buffer) -> object:
@@ -130,6 +165,42 @@ class DirectChipmunk:
 
     def step(self, dt: float) -> None:
         self._lib.cpSpaceStep(self._space, dt)
+
+
+@cache
+def _chipmunk_pointers() -> tuple[object, object]:
+    """ctypes pointers to cpSpaceEachBody and cpSpaceStep, for the compiled step loop."""
+    from pymunk._chipmunk_cffi import ffi, lib
+
+    def pointer(name: str, prototype: Any) -> object:
+        return prototype(int(ffi.cast("uintptr_t", ffi.addressof(lib, name))))
+
+    void_p = ctypes.c_void_p
+    return (
+        pointer("cpSpaceEachBody", ctypes.CFUNCTYPE(None, void_p, void_p, void_p)),
+        pointer("cpSpaceStep", ctypes.CFUNCTYPE(None, void_p, ctypes.c_double)),
+    )
+
+
+def _probe_layout() -> bool:
+    """Whether pymunk's float arrays are laid out as the compiled loop reads them."""
+    try:
+        from pymunk._chipmunk_cffi import ffi
+
+        return (
+            ffi.offsetof("pmFloatArray", "num") == 0
+            and ffi.offsetof("pmFloatArray", "max") == 4
+            and ffi.offsetof("pmFloatArray", "arr") == 8
+            and ffi.sizeof("cpFloat") == 8
+            and ffi.sizeof("uintptr_t") == 8
+        )
+    except Exception:  # any change of Pymunk's internals: no compiled loop
+        return False
+
+
+#: Whether steppers may run their steps in the compiled loop (kernel.run_steps); each
+#: stepper still checks it against the Python loop once (:func:`_probe_compiled`).
+COMPILED_LOOP = _probe_layout()
 
 
 def _probe_direct() -> bool:
@@ -233,11 +304,11 @@ class VehiclePairs:
         self.held = (self.partner >= 0) & held  #: crash contact still ignored
         self.near = np.zeros(len(self.bodies), dtype=bool)  #: shape in collision detection
         self.secondary_times: list[float] = []
-        self.time = 0.0
+        self.clock = np.zeros(1)  #: the time of the step being taken, s
         space.on_collision(VEHICLE_COLLISION_TYPE, VEHICLE_COLLISION_TYPE, begin=self._begin)
 
     def _begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
-        self.secondary_times.append(self.time)
+        self.secondary_times.append(float(self.clock[0]))
 
     def update(self, rows: Sequence[int], held: Sequence[bool], near: Sequence[bool]) -> None:
         """New held and near flags of these bodies: shapes join or leave the space."""
@@ -451,7 +522,7 @@ class Stepper:
 
     def advance(self, step: int) -> None:
         """Write the forces of :meth:`forces` and step the space."""
-        self.pairs.time = step * self.dt
+        self.pairs.clock[0] = step * self.dt
         if self._direct is not None:
             self._direct.write()
             self._direct.step(self.dt)
@@ -472,8 +543,11 @@ class Stepper:
                     return step, raw, done
                 self.advance(step)
                 step += 1
-        read, write, advance = self._direct.read, self._direct.write, self._direct.step
-        args, pairs, dt = self._kernel_args, self.pairs, self.dt
+        direct = self._direct
+        if direct.loop is not None:
+            return self._run_compiled(direct, step, max_steps)
+        read, write, advance = direct.read, direct.write, direct.step
+        args, clock, dt = self._kernel_args, self.pairs.clock, self.dt
         kernel_step = kernel.step
         raw = read()
         while True:
@@ -484,10 +558,46 @@ class Stepper:
             if step >= max_steps:
                 return step, raw, 0
             write()
-            pairs.time = step * dt
+            clock[0] = step * dt
             advance(dt)
             step += 1
             raw = read()
+
+    def _run_compiled(
+        self, direct: DirectChipmunk, step: int, max_steps: int
+    ) -> tuple[int, NDArray[np.float64], int]:
+        """:meth:`run` with the steps in kernel.run_steps, back in Python for events."""
+        assert direct.loop is not None
+        raw = direct.read()
+        moved_at = -1
+        while True:
+            step, why = kernel.run_steps(
+                *direct.loop,
+                direct.loop_address(),
+                self.pairs.clock,
+                self.dt,
+                step,
+                max_steps,
+                raw,
+                *self._kernel_args,
+            )
+            if why == kernel.MOVED:  # the read buffer grew: view it again
+                if moved_at == step:
+                    raise RuntimeError("pymunk's read buffer keeps moving")
+                moved_at = step
+                raw = direct.read()
+                continue
+            if why == kernel.LIMIT:
+                return step, raw, 0
+            done = self._events()
+            if done:
+                return step, raw, done
+            if step >= max_steps:
+                return step, raw, 0
+            direct.write()
+            self.pairs.clock[0] = step * self.dt
+            direct.step(self.dt)
+            step += 1
 
 
 def simulate_motion(

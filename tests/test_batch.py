@@ -155,28 +155,29 @@ def test_shapes_joining_only_when_near_loses_no_contact(monkeypatch):
         np.testing.assert_allclose(g.rest_position_m, a.rest_position_m, rtol=0, atol=1e-9)
 
 
-def test_direct_chipmunk_calls_step_exactly_like_pymunk(monkeypatch):
-    """The steppers' direct Chipmunk calls (pymrecon.simulation.DirectChipmunk) give bit
-    for bit the motions of pymunk.batch and Space.step, later contacts included."""
+def test_direct_chipmunk_calls_and_the_compiled_loop_step_exactly_like_pymunk(monkeypatch):
+    """The steppers' direct Chipmunk calls (pymrecon.simulation.DirectChipmunk), in Python
+    or in the compiled loop (kernel.run_steps), give bit for bit the motions of
+    pymunk.batch and Space.step, later contacts included."""
     import pymrecon.simulation as simulation
 
-    assert simulation.DIRECT  # this Pymunk passed the probe: the fast path is under test
+    # this Pymunk passed the probes: the fast paths are the ones under test
+    assert simulation.DIRECT and simulation.COMPILED_LOOP
+    # the candidates of the test above: at least 5 of them have later contacts
     scenario, problem, vectors = random_candidates("oblique_rear", 30, seed=11, spread=0.05)
-    runs = {}
-    for direct in (True, False):
-        monkeypatch.setattr(simulation, "DIRECT", direct)
-        runs[direct] = (problem.evaluate_many(vectors), problem.evaluate_each(vectors))
-    assert runs[True] == runs[False]
     pre, impact = problem.space.decode(vectors[0])
-    motions = []
-    for direct in (True, False):
+    starts = body_starts(scenario.vehicles, collide(scenario.vehicles, pre, impact))
+    runs = []
+    for direct, compiled in ((True, True), (True, False), (False, False)):
         monkeypatch.setattr(simulation, "DIRECT", direct)
-        crash = collide(scenario.vehicles, pre, impact)
-        motions.append(
-            simulate_motion(
-                body_starts(scenario.vehicles, crash), scenario.scene, scenario.simulation
+        monkeypatch.setattr(simulation, "COMPILED_LOOP", compiled)
+        motion = simulate_motion(starts, scenario.scene, scenario.simulation)
+        runs.append(
+            (
+                problem.evaluate_many(vectors),
+                problem.evaluate_each(vectors),
+                motion.trajectory.position_m.tolist(),
+                motion.secondary_contact_times_s,
             )
         )
-    fast, public = motions
-    assert fast.secondary_contact_times_s == public.secondary_contact_times_s
-    np.testing.assert_array_equal(fast.trajectory.position_m, public.trajectory.position_m)
+    assert runs[0] == runs[1] == runs[2]

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from pymrecon.io.scenario_file import load_scenario
-from pymrecon.search.ga import run_ga
+from pymrecon.search.ga import SearchSettings, run_ga
 from pymrecon.search.problem import PENALTY_MM, ReconstructionProblem
 from pymrecon.search.reconstruct import chunked_evaluator, settings_from_scenario
 
@@ -61,9 +61,7 @@ def search_generations(problem, population):
     settings = settings_from_scenario(
         problem.scenario, seed=1, population=population, refine_evaluations=0
     )
-    run_ga(
-        problem.space, settings, record, penalty_mm=PENALTY_MM, feasible=problem.feasible_many
-    )
+    run_ga(problem.space, settings, record, penalty_mm=PENALTY_MM, feasible=problem.feasible_many)
     return batches
 
 
@@ -87,6 +85,12 @@ def main() -> None:
     parser.add_argument("--scenario", default=str(ROOT / "scenarios" / "oblique_lateral.toml"))
     parser.add_argument("--population", type=int, default=100)
     parser.add_argument("--generations", type=int, default=5, help="batches timed")
+    parser.add_argument(
+        "--spaces",
+        type=int,
+        default=SearchSettings().evaluation_spaces,
+        help="spaces each batch is split into for the workers (default: the search's)",
+    )
     args = parser.parse_args()
     scenario = load_scenario(args.scenario)
     problem = ReconstructionProblem.from_scenario(scenario)
@@ -103,9 +107,10 @@ def main() -> None:
     n_first = sum(f < PENALTY_MM for f in problem.evaluate_many(first))  # also compiles
     single = n_first / timed(problem.evaluate_each, [first])
     print(f"one-candidate path: {single:.0f} simulations/s")
-    serial = chunked_evaluator(problem, None, 2)
+    spaces = args.spaces
+    serial = chunked_evaluator(problem, None, spaces)
     with ProcessPoolExecutor(max_workers=2) as pool:
-        parallel = chunked_evaluator(problem, pool, 2)
+        parallel = chunked_evaluator(problem, pool, spaces)
         parallel(first)  # start the workers
         for kind, batches in kinds.items():
             physical = sum(sum(f < PENALTY_MM for f in problem.evaluate_many(b)) for b in batches)
@@ -115,10 +120,10 @@ def main() -> None:
             print(
                 f"{kind}: {physical} physical of {sum(map(len, batches))}\n"
                 f"  batched, all in one space, one process: {physical / one_space:6.0f} /s\n"
-                f"  batched in two halves, one process:     {physical / halves:6.0f} /s\n"
-                f"  the two halves on 2 worker processes:   {physical / two:6.0f} /s "
+                f"  batched in {spaces} spaces, one process:      {physical / halves:6.0f} /s\n"
+                f"  the {spaces} spaces on 2 worker processes:    {physical / two:6.0f} /s "
                 f"({physical / two / 2:.0f} /s per core), speed-up {halves / two:.2f}x over "
-                f"the halves in one process, {one_space / two:.2f}x over one space"
+                f"the {spaces} spaces in one process, {one_space / two:.2f}x over one space"
             )
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak memory (this process): {peak_mb:.0f} MB")

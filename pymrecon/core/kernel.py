@@ -177,3 +177,75 @@ def step(
     counts[STOPPED] = stopped
     counts[CHANGED] = changed
     return done + stopped + changed
+
+
+#: Why :func:`run_steps` returned.
+EVENT, LIMIT, MOVED = 1, 2, 3
+
+
+@njit(cache=True)
+def run_steps(
+    each_body: object,  # a ctypes pointer to cpSpaceEachBody
+    space_step: object,  # a ctypes pointer to cpSpaceStep
+    space: int,
+    get_iterator: int,
+    get_data: int,
+    set_iterator: int,
+    set_data: int,
+    read_head: NDArray[np.int32],
+    read_address: NDArray[np.uint64],
+    write_head: NDArray[np.int32],
+    address: int,
+    clock: NDArray[np.float64],
+    dt: float,
+    first_step: int,
+    max_steps: int,
+    raw: NDArray[np.float64],
+    read_cols: NDArray[np.intp],
+    out: NDArray[np.float64],
+    write_cols: NDArray[np.intp],
+    constants: NDArray[np.float64],
+    candidate: NDArray[np.intp],
+    moving: NDArray[np.intp],
+    rest: NDArray[np.bool_],
+    partner: NDArray[np.intp],
+    held: NDArray[np.bool_],
+    near: NDArray[np.bool_],
+    gaps_m: NDArray[np.float64],
+    rows: NDArray[np.intp],
+    counts: NDArray[np.intp],
+    axes: NDArray[np.float64],
+) -> tuple[int, int]:
+    """Steps of a space from ``first_step`` on, each: read every body, :func:`step`, write
+    the forces, step the space, without returning to Python. Chipmunk is called through
+    the function pointers given (the iterators and data of ``pymunk.batch``): the read
+    buffer's (num, max) header is ``read_head`` and its data pointer ``read_address``,
+    which must stay ``address`` (``raw`` views that memory); ``write_head`` is the write
+    buffer's header; ``clock`` gets each step's time before Chipmunk steps (for contact
+    callbacks).
+
+    Returns the step reached and why: EVENT (:func:`step` has something for the caller,
+    before this step's write), LIMIT (``max_steps`` reached, read but not written) or
+    MOVED (the read went elsewhere than ``raw``: read again and call again).
+    """
+    n_values = raw.shape[0] * raw.shape[1]
+    write_values = write_head[0]
+    i = first_step
+    while True:
+        read_head[0] = 0
+        each_body(space, get_iterator, get_data)
+        if read_head[0] != n_values or read_address[0] != address:
+            return i, MOVED
+        if step(
+            raw, read_cols, out, write_cols, constants, candidate, moving, rest,
+            partner, held, near, gaps_m, rows, counts, axes,
+        ):  # fmt: skip
+            return i, EVENT
+        if i >= max_steps:
+            return i, LIMIT
+        write_head[0] = 0
+        each_body(space, set_iterator, set_data)
+        write_head[0] = write_values
+        clock[0] = i * dt
+        space_step(space, dt)
+        i += 1
