@@ -579,7 +579,7 @@ class Stepper:
                 step,
                 max_steps,
                 raw,
-                *self._kernel_args,
+                self._kernel_args,
             )
             if why == kernel.MOVED:  # the read buffer grew: view it again
                 if moved_at == step:

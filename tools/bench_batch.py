@@ -10,7 +10,8 @@ of steps), and a late generation, drawn about the scenario's known truth with a 
 2 % of each gene's range (what most of a search evaluates); and the generations a GA run
 (seed 1, repair and placement on) actually sent to simulation. Only physical candidates are
 counted as simulations. dt is the scenario's. Each time is the best of 5 runs; run it on
-an otherwise idle machine.
+an otherwise idle machine. The ceiling line says what speed-up the machine itself allows two
+processes doing the same work independently.
 """
 
 from __future__ import annotations
@@ -80,6 +81,27 @@ def timed(evaluate, batches) -> float:
     return best
 
 
+def one_space_seconds(problem, batches) -> float:
+    """Seconds of one one-space evaluation of all batches (run in a worker process)."""
+    start = time.perf_counter()
+    for b in batches:
+        problem.evaluate_many(b)
+    return time.perf_counter() - start
+
+
+def machine_ceiling(pool, problem, batches) -> float:
+    """The speed-up this machine allows two processes: two independent copies of the
+    one-space evaluation at the same time, against one alone (no shared work at all, so
+    anything below 2 is the machine: shared caches, memory, clock). The best of REPEATS
+    tries of each."""
+    alone, both = math.inf, math.inf
+    for _ in range(REPEATS):
+        alone = min(alone, pool.submit(one_space_seconds, problem, batches).result())
+        pair = [pool.submit(one_space_seconds, problem, batches) for _ in range(2)]
+        both = min(both, max(f.result() for f in pair))
+    return 2.0 * alone / both
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default=str(ROOT / "scenarios" / "oblique_lateral.toml"))
@@ -117,13 +139,16 @@ def main() -> None:
             one_space = timed(problem.evaluate_many, batches)
             halves = timed(serial, batches)
             two = timed(parallel, batches)
+            ceiling = machine_ceiling(pool, problem, batches)
             print(
                 f"{kind}: {physical} physical of {sum(map(len, batches))}\n"
                 f"  batched, all in one space, one process: {physical / one_space:6.0f} /s\n"
                 f"  batched in {spaces} spaces, one process:      {physical / halves:6.0f} /s\n"
                 f"  the {spaces} spaces on 2 worker processes:    {physical / two:6.0f} /s "
                 f"({physical / two / 2:.0f} /s per core), speed-up {halves / two:.2f}x over "
-                f"the {spaces} spaces in one process, {one_space / two:.2f}x over one space"
+                f"the {spaces} spaces in one process, {one_space / two:.2f}x over one space\n"
+                f"  this machine's ceiling for 2 processes: {ceiling:.2f}x (two independent "
+                f"copies of the one-space evaluation at once)"
             )
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak memory (this process): {peak_mb:.0f} MB")

@@ -201,20 +201,7 @@ def run_steps(
     first_step: int,
     max_steps: int,
     raw: NDArray[np.float64],
-    read_cols: NDArray[np.intp],
-    out: NDArray[np.float64],
-    write_cols: NDArray[np.intp],
-    constants: NDArray[np.float64],
-    candidate: NDArray[np.intp],
-    moving: NDArray[np.intp],
-    rest: NDArray[np.bool_],
-    partner: NDArray[np.intp],
-    held: NDArray[np.bool_],
-    near: NDArray[np.bool_],
-    gaps_m: NDArray[np.float64],
-    rows: NDArray[np.intp],
-    counts: NDArray[np.intp],
-    axes: NDArray[np.float64],
+    step_args: tuple,  # type: ignore[type-arg]
 ) -> tuple[int, int]:
     """Steps of a space from ``first_step`` on, each: read every body, :func:`step`, write
     the forces, step the space, without returning to Python. Chipmunk is called through
@@ -223,6 +210,8 @@ def run_steps(
     which must stay ``address`` (``raw`` views that memory); ``write_head`` is the write
     buffer's header; ``clock`` gets each step's time before Chipmunk steps (for contact
     callbacks).
+
+    ``step_args`` are the arguments of :func:`step` after ``raw``.
 
     Returns the step reached and why: EVENT (:func:`step` has something for the caller,
     before this step's write), LIMIT (``max_steps`` reached, read but not written) or
@@ -236,10 +225,7 @@ def run_steps(
         each_body(space, get_iterator, get_data)
         if read_head[0] != n_values or read_address[0] != address:
             return i, MOVED
-        if step(
-            raw, read_cols, out, write_cols, constants, candidate, moving, rest,
-            partner, held, near, gaps_m, rows, counts, axes,
-        ):  # fmt: skip
+        if step(raw, *step_args):
             return i, EVENT
         if i >= max_steps:
             return i, LIMIT
