@@ -198,8 +198,8 @@ def _probe_layout() -> bool:
         return False
 
 
-#: Whether steppers may run their steps in the compiled loop (kernel.run_steps); each
-#: stepper still checks it against the Python loop once (:func:`_probe_compiled`).
+#: Whether steppers run their steps in the compiled loop (kernel.run_steps), which reads
+#: pymunk's buffers itself (tests hold it bit for bit to the Python loop).
 COMPILED_LOOP = _probe_layout()
 
 
@@ -532,36 +532,21 @@ class Stepper:
 
     def run(self, step: int, max_steps: int) -> tuple[int, NDArray[np.float64], int]:
         """:meth:`state`, :meth:`forces` and :meth:`advance` from ``step`` on, until a
-        candidate has every body at rest or ``max_steps`` is reached (the same steps, with
-        less Python per step). Returns that step, the state read there and the number of
+        candidate has every body at rest or ``max_steps`` is reached (in the compiled loop
+        where it can run). Returns that step, the state read there and the number of
         candidates at rest."""
-        if self._direct is None:
-            while True:
-                raw = self.state()
-                done = self.forces(raw)
-                if done or step >= max_steps:
-                    return step, raw, done
-                self.advance(step)
-                step += 1
-        direct = self._direct
-        if direct.loop is not None:
-            return self._run_compiled(direct, step, max_steps)
-        read, write, advance = direct.read, direct.write, direct.step
-        args, clock, dt = self._kernel_args, self.pairs.clock, self.dt
-        kernel_step = kernel.step
-        raw = read()
+        if self._direct is not None and self._direct.loop is not None:
+            return self._run_compiled(self._direct, step, max_steps)
+        return self._run_python(step, max_steps)
+
+    def _run_python(self, step: int, max_steps: int) -> tuple[int, NDArray[np.float64], int]:
         while True:
-            if kernel_step(raw, *args):
-                done = self._events()
-                if done:
-                    return step, raw, done
-            if step >= max_steps:
-                return step, raw, 0
-            write()
-            clock[0] = step * dt
-            advance(dt)
+            raw = self.state()
+            done = self.forces(raw)
+            if done or step >= max_steps:
+                return step, raw, done
+            self.advance(step)
             step += 1
-            raw = read()
 
     def _run_compiled(
         self, direct: DirectChipmunk, step: int, max_steps: int
@@ -582,8 +567,8 @@ class Stepper:
                 self._kernel_args,
             )
             if why == kernel.MOVED:  # the read buffer grew: view it again
-                if moved_at == step:
-                    raise RuntimeError("pymunk's read buffer keeps moving")
+                if moved_at == step:  # it keeps moving: step in Python from here
+                    return self._run_python(step, max_steps)
                 moved_at = step
                 raw = direct.read()
                 continue
