@@ -2,12 +2,12 @@
 
 Each candidate's pair of vehicles is placed on its own cell of a grid far apart, and its
 shapes only collide with shapes of the same candidate (collision filters), so candidates
-never touch each other. Every step reads all bodies with ``pymunk.batch``, computes every
-wheel force and every pair's gap in one call of the compiled kernel
-(pymrecon.core.kernel) and writes the forces back. A candidate whose vehicles are both at
-rest leaves the space and the work. Results agree with :func:`pymrecon.simulation.simulate_motion`
-to rounding, and do not depend on which other candidates share the space
-(tests/test_batch.py).
+never touch each other. Every step reads all bodies as ``pymunk.batch`` does, computes every
+wheel force and every pair's gap in the compiled kernel (pymrecon.core.kernel) and writes
+the forces back, all in compiled code (:meth:`pymrecon.simulation.Stepper.run`). A
+candidate whose vehicles are both at rest leaves the space and the work. Results agree
+with :func:`pymrecon.simulation.simulate_motion` to rounding, and do not depend on which
+other candidates share the space (tests/test_batch.py).
 """
 
 from __future__ import annotations

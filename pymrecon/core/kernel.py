@@ -8,6 +8,9 @@ It also watches each pair of vehicles that may touch: the gap between their rect
 outlines decides when the crash contact is released and when their shapes need to be in
 Pymunk's collision detection at all.
 
+:func:`run_steps` runs many steps of a space in one call, each a read of every body,
+:func:`step`, a write of the forces and Chipmunk's step, through Chipmunk's own functions.
+
 Numpy alone spent most of a step on the overhead of some forty small array calls;
 compiled, the kernel costs less than Pymunk's own step. Plain IEEE arithmetic (no
 fastmath), body by body, so a body's result does not depend on which others share the call.

@@ -24,45 +24,49 @@ from pymrecon.search.genes import GeneSpace
 HEADINGS = tuple(f"{k}.heading_deg" for k in VEHICLE_KEYS)
 
 
+COLLISION_PLACE = ("collision_x_m", "collision_y_m")
+
+
 @dataclass(frozen=True)
 class Placement:
     """Which genes move a candidate rigidly, and the measured rest points to fit."""
 
     space: GeneSpace
     target_m: NDArray[np.float64]  #: (4, 2) measured rest markers, vehicle by vehicle
-    turns: bool  #: whether both headings may turn together
+    #: gene index of the collision place's x and y (None: fixed, never shifted)
+    place_genes: tuple[int | None, int | None]
+    heading_genes: tuple[int, ...]  #: both headings' gene indices, or () when no turn
 
     @classmethod
     def of(cls, space: GeneSpace, evidence: Sequence[RestEvidence]) -> Placement:
         names = space.names
+        x, y = (names.index(n) if n in names else None for n in COLLISION_PLACE)
         turns = isinstance(space.impact.contact_normal, str) and all(h in names for h in HEADINGS)
+        headings = tuple(names.index(h) for h in HEADINGS) if turns else ()
         target = np.array([p for e in evidence for p in e.points()], dtype=float)
-        return cls(space, target, turns)
+        return cls(space, target, (x, y), headings)
 
     def place(
         self, markers_m: NDArray[np.float64], vectors: Sequence[Sequence[float]]
     ) -> tuple[NDArray[np.float64], list[list[float]]]:
         """Rest markers (K, 2, 2, 2) and gene vectors of K candidates, moved to their best
         placement within the bounds."""
-        names = self.space.names
         vec = np.array(vectors, dtype=float)
         k = len(vec)
         low, high = self.space.low, self.space.high
         pivot = np.empty((k, 2))
         shift_low, shift_high = np.zeros((k, 2)), np.zeros((k, 2))
-        for axis, name in enumerate(("collision_x_m", "collision_y_m")):
-            if name in names:
-                i = names.index(name)
+        for axis, (i, name) in enumerate(zip(self.place_genes, COLLISION_PLACE, strict=True)):
+            if i is None:
+                pivot[:, axis] = self.space.fixed[name]
+            else:
                 pivot[:, axis] = vec[:, i]
                 shift_low[:, axis] = low[i] - vec[:, i]
                 shift_high[:, axis] = high[i] - vec[:, i]
-            else:
-                pivot[:, axis] = self.space.fixed[name]
         turn_low, turn_high = np.zeros(k), np.zeros(k)
-        if self.turns:
+        if self.heading_genes:
             turn_low, turn_high = np.full(k, -np.inf), np.full(k, np.inf)
-            for name in HEADINGS:
-                i = names.index(name)
+            for i in self.heading_genes:
                 turn_low = np.maximum(turn_low, np.radians(low[i] - vec[:, i]))
                 turn_high = np.minimum(turn_high, np.radians(high[i] - vec[:, i]))
         points = markers_m.reshape(k, 4, 2)
@@ -70,12 +74,9 @@ class Placement:
             points, self.target_m, pivot, turn_low, turn_high, shift_low, shift_high
         )
         moved = rotate(points - pivot[:, None, :], turn) + (pivot + shift)[:, None, :]
-        for axis, name in enumerate(("collision_x_m", "collision_y_m")):
-            if name in names:
-                i = names.index(name)
+        for axis, i in enumerate(self.place_genes):
+            if i is not None:
                 vec[:, i] = np.clip(vec[:, i] + shift[:, axis], low[i], high[i])
-        if self.turns:
-            for name in HEADINGS:
-                i = names.index(name)
-                vec[:, i] = np.clip(vec[:, i] + np.degrees(turn), low[i], high[i])
+        for i in self.heading_genes:
+            vec[:, i] = np.clip(vec[:, i] + np.degrees(turn), low[i], high[i])
         return moved.reshape(markers_m.shape), vec.tolist()
