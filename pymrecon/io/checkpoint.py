@@ -1,42 +1,86 @@
 """Checkpoints of a reconstruction: the whole search state after every generation, as
-JSON written atomically, refused when corrupt, foreign or of another scenario or settings."""
+JSON written atomically.
+
+Reading one checks that it belongs to this scenario and these search settings (and says
+which setting or which gene differs), then that its content is a state the search can
+resume: the types, vector lengths against the genes searched, gene values within their
+bounds, finite fitness values, the counts that must agree (generation and logbook rows,
+evaluations and cache, CMA-ES iterations) and the generators' and CMA-ES's states. Anything
+else is refused in one line naming the file and the field.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
 import json
+import math
+import random
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
+
+import numpy as np
+from deap import cma
 
 from pymrecon import __version__
 from pymrecon.errors import InputError
 from pymrecon.io.atomic import write_text_atomic
 from pymrecon.scenario import Scenario
+from pymrecon.search.ga import LOGBOOK_COLUMNS
+from pymrecon.search.genes import GeneSpace
 
 FORMAT = "pymrecon-checkpoint"
-VERSION = 1
+#: 2: the fingerprint is a table (scenario hash, settings, genes); 1 was one hash (still read).
+VERSION = 2
 CHECKPOINT_NAME = "checkpoint.json"
 
+_MISSING = object()
+#: Larger values are no fitness (mm) of a run, and would overflow the population's mean.
+_FITNESS_MAX = 1e100
 
-def fingerprint(scenario: Scenario, settings: Any) -> str:
+
+@dataclasses.dataclass(frozen=True)
+class Fingerprint:
+    """What a checkpoint belongs to: the scenario's content, the search settings, and the
+    genes searched (name, low, high), which the saved vectors must fit."""
+
+    #: sha256 of the scenario's content; its [search] settings aside (compared as settings)
+    scenario: str
+    settings: dict[str, Any]
+    genes: tuple[tuple[str, float, float], ...]
+    legacy: str = ""  #: the single hash of scenario and settings of format version 1
+
+    def to_dict(self) -> dict[str, Any]:
+        genes = [list(g) for g in self.genes]
+        return {"scenario": self.scenario, "settings": self.settings, "genes": genes}
+
+
+def fingerprint(scenario: Scenario, settings: Any) -> Fingerprint:
     """What a checkpoint belongs to: the scenario's content and the search settings."""
-    text = repr(dataclasses.replace(scenario, source=None)) + repr(settings)
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+    content = dataclasses.replace(scenario, source=None)
+    legacy = _sha256(repr(content) + repr(settings))
+    if content.search is not None:
+        content = dataclasses.replace(
+            content, search=dataclasses.replace(content.search, settings={})
+        )
+    genes = tuple(
+        (g.name, float(g.low), float(g.high)) for g in GeneSpace.from_scenario(scenario).genes
+    )
+    return Fingerprint(_sha256(repr(content)), dataclasses.asdict(settings), genes, legacy)
 
 
-def write_checkpoint(path: str | Path, fingerprint_: str, state: dict[str, Any]) -> None:
+def write_checkpoint(path: str | Path, fingerprint_: Fingerprint, state: dict[str, Any]) -> None:
     data = {
         "format": FORMAT,
         "version": VERSION,
         "pymrecon_version": __version__,
-        "fingerprint": fingerprint_,
+        "fingerprint": fingerprint_.to_dict(),
         "state": state,
     }
     write_text_atomic(path, json.dumps(data, separators=(",", ":")))
 
 
-def read_checkpoint(path: str | Path, fingerprint_: str) -> dict[str, Any]:
+def read_checkpoint(path: str | Path, fingerprint_: Fingerprint) -> dict[str, Any]:
     """The saved state, or an InputError naming the file and what is wrong with it."""
     where = str(path)
     try:
@@ -47,82 +91,478 @@ def read_checkpoint(path: str | Path, fingerprint_: str) -> dict[str, Any]:
         raise InputError("--resume", f"cannot read the checkpoint: {exc}", where) from None
     try:
         data = json.loads(text)
-    except json.JSONDecodeError:
+    except (ValueError, RecursionError):  # also integers of over 4300 digits, deep nesting
         raise InputError("--resume", "corrupt checkpoint (not valid JSON)", where) from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise InputError("--resume", "not a pymrecon checkpoint", where)
-    if data.get("version") != VERSION:
+    version = data.get("version")
+    if type(version) is not int or version not in (1, VERSION):
         raise InputError(
             "--resume",
-            f"checkpoint format version {data.get('version')!r} is "
-            f"not {VERSION} (written by pymrecon {data.get('pymrecon_version')})",
+            f"checkpoint format version {_show(version)} is not {VERSION} "
+            f"(written by pymrecon {_show(data.get('pymrecon_version'))})",
             where,
         )
-    if data.get("fingerprint") != fingerprint_:
+    try:
+        difference = _difference(data.get("fingerprint"), fingerprint_, version)
+        if not difference:
+            _State(fingerprint_).check(data.get("state"))
+    except _Corrupt as exc:
+        raise InputError("--resume", f"corrupt checkpoint ({exc})", where) from None
+    if difference:
         raise InputError(
             "--resume",
-            "the checkpoint was written for another scenario or other "
-            "search settings: resume with the same ones, or start in a new DIR",
+            f"the checkpoint was written for another scenario or other search settings "
+            f"({difference}): resume with the same ones, or start in a new DIR",
             where,
         )
-    state = data.get("state")
-    problem = _structure_problem(state)
-    if problem:
-        raise InputError("--resume", f"corrupt checkpoint ({problem})", where)
-    return state
+    return data["state"]
 
 
-_GA_KEYS = {
-    "gen": int,
-    "population": list,
-    "hall_of_fame": list,
-    "logbook": list,
-    "rng": list,
-    "cache": list,
-    "evaluations": int,
-    "elapsed_s": float,
-}
-_GA_RESULT_KEYS = {
-    "hall_of_fame": list,
-    "logbook": list,
-    "evaluations": int,
-    "generations": int,
-    "stop_reason": str,
-    "elapsed_s": float,
-}
-_REFINE_KEYS = {
-    "strategy": dict,
-    "np_random": list,
-    "best_vector": list,
-    "best_fitness": float,
-    "evaluations": int,
-    "gen": int,
-}
+def _sha256(text: str) -> str:
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def _missing(node: Any, keys: dict[str, type], where: str) -> str:
-    if not isinstance(node, dict):
-        return f"{where} is not a table"
-    for key, kind in keys.items():
-        value = node.get(key)
-        ok = isinstance(value, (int, float)) if kind is float else isinstance(value, kind)
-        if not ok or isinstance(value, bool):
-            return f"{where}.{key} is missing or not a {kind.__name__}"
-    return ""
+def _show(value: Any) -> str:
+    """A value from the file on one short line."""
+    text = json.dumps(value, default=str) if not isinstance(value, float) else _g(value)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
-def _structure_problem(state: Any) -> str:
-    """What is wrong with a saved search state's structure ('' if nothing)."""
-    if not isinstance(state, dict) or state.get("phase") not in ("ga", "refine"):
-        return "no search state"
-    if state["phase"] == "ga":
-        problem = _missing(state.get("ga"), _GA_KEYS, "ga")
-        if not problem and not state["ga"]["population"]:
-            problem = "ga.population is empty"
-        return problem
-    return (
-        _missing(state.get("ga"), _GA_RESULT_KEYS, "ga")
-        or _missing(state.get("refine"), _REFINE_KEYS, "refine")
-        or ("" if isinstance(state.get("logbook"), list) else "logbook is missing")
-        or ("" if isinstance(state.get("elapsed_s"), (int, float)) else "elapsed_s is missing")
-    )
+def _g(x: float) -> str:
+    """A number as short as it can be written without changing it."""
+    text = f"{x:g}"
+    return text if float(text) == x or not math.isfinite(x) else repr(float(x))
+
+
+def _difference(stored: Any, now: Fingerprint, version: int) -> str:
+    """How the checkpoint's scenario or settings differ from these ('' if they do not)."""
+    if version == 1:
+        return "" if stored == now.legacy else "a format 1 checkpoint does not say which"
+    stored = _dict(stored, "fingerprint")
+    settings = _dict(stored.get("settings", _MISSING), "fingerprint.settings")
+    changed = [
+        f"search setting {name} is {_show(settings[name]) if name in settings else 'not given'}"
+        f" in the checkpoint, {_show(value)} now"
+        for name, value in now.settings.items()
+        if settings.get(name, _MISSING) != value
+    ] + [
+        f"search setting {_show(name)} is in the checkpoint but is no setting now"
+        for name in settings
+        if name not in now.settings
+    ]
+    if changed:
+        return "; ".join(changed)
+    genes = [list(g) for g in now.genes]
+    if stored.get("scenario") == now.scenario and stored.get("genes") == genes:
+        return ""
+    return f"the scenario differs: {_gene_change(stored.get('genes'), now.genes)}"
+
+
+def _gene_change(stored: Any, genes: tuple[tuple[str, float, float], ...]) -> str:
+    try:
+        then = [(str(name), float(low), float(high)) for name, low, high in stored]
+    except (TypeError, ValueError, OverflowError):
+        return "its content is not the same"
+    names_then, names_now = [g[0] for g in then], [g[0] for g in genes]
+    if names_then != names_now:
+        added = [_show(n) for n in names_now if n not in names_then]
+        gone = [_show(n) for n in names_then if n not in names_now]
+        parts = [f"it now searches {', '.join(added)}"] if added else []
+        parts += [f"it no longer searches {', '.join(gone)}"] if gone else []
+        return ", ".join(parts) or "it searches its genes in another order"
+    for (name, low, high), (_, low_now, high_now) in zip(then, genes, strict=True):
+        if (low, high) != (low_now, high_now):
+            return (
+                f"the bounds of {name} are [{_g(low)}, {_g(high)}] in the checkpoint, "
+                f"[{_g(low_now)}, {_g(high_now)}] now"
+            )
+    return "its content is not the same"
+
+
+class _Corrupt(Exception):
+    """What is wrong with the saved state, starting with where (as ``ga.population[3]``)."""
+
+
+def _fail(where: str, problem: str) -> NoReturn:
+    raise _Corrupt(f"{where} {problem}")
+
+
+def _dict(value: Any, where: str) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        _fail(where, "is missing or not a dict")
+    return value
+
+
+def _list(value: Any, where: str, length: int | None = None) -> list[Any]:
+    if not isinstance(value, list):
+        _fail(where, "is missing or not a list")
+    if length is not None and len(value) != length:
+        _fail(where, f"has {len(value)} entries, not {length}")
+    return value
+
+
+def _limits(low: float, high: float) -> str:
+    if high == math.inf:
+        return f"must be >= {_g(low)}"
+    return f"must be between {_g(low)} and {_g(high)}"
+
+
+def _int(value: Any, where: str, low: int = 0, high: float = math.inf) -> int:
+    if type(value) is not int:
+        _fail(where, "is missing or not an integer")
+    if not low <= value <= high:
+        _fail(where, f"is {_show(value)}, {_limits(low, high)}")
+    return value
+
+
+def _number(value: Any, where: str, low: float = -math.inf, high: float = math.inf) -> float:
+    if type(value) not in (int, float):
+        _fail(where, "is missing or not a number")
+    try:
+        x = float(value)
+    except OverflowError:
+        x = math.inf
+    if not math.isfinite(x):
+        _fail(where, f"is {_show(value)}, not a finite number")
+    if not low <= x <= high:
+        _fail(where, f"is {_g(x)}, {_limits(low, high)}")
+    return x
+
+
+def _array(value: Any, where: str, shape: tuple[int, ...]) -> np.ndarray:
+    """A finite numeric array of ``shape`` (nested lists)."""
+    rows = _list(value, where, shape[0])
+    if len(shape) == 1:
+        return np.array([_number(v, f"{where}[{i}]") for i, v in enumerate(rows)], dtype=float)
+    return np.array([_array(r, f"{where}[{i}]", shape[1:]) for i, r in enumerate(rows)])
+
+
+def _get(table: dict[str, Any], key: str, where: str, check: Any, *args: Any) -> Any:
+    return check(table.get(key, _MISSING), f"{where}.{key}" if where else key, *args)
+
+
+def _mt_words(words: Any, where: str, length: int) -> list[int]:
+    """A Mersenne Twister's state words (unsigned 32-bit)."""
+    words = _list(words, where, length)
+    for i, word in enumerate(words):
+        _int(word, f"{where}[{i}]", 0, 2**32 - 1)
+    return words
+
+
+class _State:
+    """Checks a saved search state against the genes and settings it is resumed with."""
+
+    def __init__(self, key: Fingerprint) -> None:
+        self.names = [g[0] for g in key.genes]
+        self.low = [g[1] for g in key.genes]
+        self.high = [g[2] for g in key.genes]
+        self.n = len(key.genes)
+        self.settings = key.settings
+        # CMA-ES samples per iteration, as refine_cmaes chooses them
+        self.lam = key.settings["refine_population"] or 2 * (4 + int(3 * math.log(self.n)))
+
+    def check(self, value: Any) -> None:
+        state = _dict(value, "state")
+        phase = state.get("phase")
+        if phase == "ga":
+            self.ga(_dict(state.get("ga"), "ga"))
+        elif phase == "refine":
+            self.refine(state)
+        else:
+            _fail("phase", f'is {_show(phase)}, not "ga" or "refine"')
+
+    # -- rows of gene vectors ----------------------------------------------------------
+
+    def genes(self, values: list[Any], where: str, first: int = 0) -> list[float]:
+        out = []
+        for i, value in enumerate(values):
+            at = f"{where}[{first + i}]"
+            x = _number(value, at)
+            low, high = self.low[i], self.high[i]
+            slack = 1e-9 * (high - low)
+            if not low - slack <= x <= high + slack:
+                _fail(
+                    at,
+                    f"is {_g(x)}, outside [{_g(low)}, {_g(high)}], the bounds of {self.names[i]}",
+                )
+            out.append(x)
+        return out
+
+    def fitness(self, value: Any, where: str) -> float:
+        return _number(value, where, 0.0, _FITNESS_MAX)
+
+    def rows(self, value: Any, where: str, least: int, most: int) -> list[float]:
+        """Rows of genes then fitness (population, hall of fame); their fitness values."""
+        rows = _list(value, where)
+        if not least <= len(rows) <= most:
+            _fail(where, f"has {len(rows)} rows, {_limits(least, most)}")
+        out = []
+        for i, row in enumerate(rows):
+            at = f"{where}[{i}]"
+            row = _list(row, at)
+            if len(row) != self.n + 1:
+                _fail(at, f"has {max(len(row) - 1, 0)} genes, the scenario searches {self.n}")
+            self.genes(row[: self.n], at)
+            out.append(self.fitness(row[self.n], f"{at}[{self.n}] (the fitness)"))
+        return out
+
+    def hall_of_fame(self, table: dict[str, Any], where: str) -> list[float]:
+        at = f"{where}.hall_of_fame"
+        best = self.rows(table.get("hall_of_fame"), at, 1, self.settings["hall_of_fame_size"])
+        for i in range(1, len(best)):
+            if best[i] < best[i - 1]:
+                _fail(f"{at}[{i}]", "is fitter than the row before it (the best come first)")
+        return best
+
+    # -- logbook -----------------------------------------------------------------------
+
+    def logbook(self, rows: list[Any], where: str, phase: str, first: int, first_gen: int) -> None:
+        most = self.settings["population"] if phase == "ga" else self.lam
+        for i in range(first, len(rows)):
+            at = f"{where}[{i}]"
+            row = _dict(rows[i], at)
+            for column in LOGBOOK_COLUMNS:
+                if column not in row:
+                    _fail(f"{at}.{column}", "is missing")
+            for column in row:
+                if column not in LOGBOOK_COLUMNS:
+                    _fail(at, f"has a column {_show(column)}, which a logbook has not")
+            gen = first_gen + i - first
+            if _int(row["gen"], f"{at}.gen") != gen:
+                _fail(f"{at}.gen", f"is {row['gen']}, not {gen} (the rows count generations)")
+            nevals = _int(row["nevals"], f"{at}.nevals", 0, most)
+            if phase == "refine" and nevals != self.lam:
+                _fail(f"{at}.nevals", f"is {nevals}, not the {self.lam} samples of an iteration")
+            for column in ("best", "mean", "std", "worst"):
+                self.fitness(row[column], f"{at}.{column}")
+            _int(row["infeasible"], f"{at}.infeasible", 0, most)
+            _number(row["elapsed_s"], f"{at}.elapsed_s", 0.0)
+            if row["phase"] != phase:
+                _fail(f"{at}.phase", f"is {_show(row['phase'])}, not {_show(phase)}")
+
+    def ga_logbook(self, table: dict[str, Any], where: str, gen_key: str) -> list[Any]:
+        """The GA's rows (generation 0 is the initial population's), their count agreeing
+        with the generation ``gen_key``, and the evaluations with their sum."""
+        rows = _list(table.get("logbook", _MISSING), f"{where}.logbook")
+        if not rows:
+            _fail(f"{where}.logbook", "is empty")
+        self.logbook(rows, f"{where}.logbook", "ga", 0, 0)
+        gen = _get(table, gen_key, where, _int)
+        if gen != len(rows) - 1:
+            _fail(
+                f"{where}.{gen_key}",
+                f"is {gen}, but {where}.logbook has {len(rows)} rows "
+                f"(generations 0 to {len(rows) - 1})",
+            )
+        if gen > self.settings["generations"]:
+            _fail(f"{where}.{gen_key}", f"is {gen}, beyond the generations of the settings")
+        evaluations = _get(table, "evaluations", where, _int)
+        if evaluations != sum(row["nevals"] for row in rows):
+            _fail(
+                f"{where}.evaluations",
+                f"is {evaluations}, but {where}.logbook counts "
+                f"{sum(row['nevals'] for row in rows)}",
+            )
+        if "feasibility_checks" in table:
+            _get(table, "feasibility_checks", where, _int)
+        _get(table, "elapsed_s", where, _number, 0.0)
+        return rows
+
+    # -- the GA's snapshot -------------------------------------------------------------
+
+    def ga(self, ga: dict[str, Any]) -> None:
+        size = self.settings["population"]
+        population = self.rows(ga.get("population"), "ga.population", size, size)
+        self.hall_of_fame(ga, "ga")
+        rows = self.ga_logbook(ga, "ga", "gen")
+        if rows[-1]["best"] != min(population):
+            _fail(
+                f"ga.logbook[{len(rows) - 1}].best",
+                f"is {_g(rows[-1]['best'])}, but the "
+                f"best of ga.population is {_g(min(population))}",
+            )
+        self.rng(ga.get("rng"), "ga.rng")
+        self.cache(_list(ga.get("cache", _MISSING), "ga.cache"), ga["evaluations"])
+
+    def rng(self, value: Any, where: str) -> None:
+        version, words, gauss = _list(value, where, 3)
+        if version != 3 or type(version) is not int:
+            _fail(f"{where}[0]", f"is {_show(version)}, not 3 (the version of the state)")
+        _mt_words(words, f"{where}[1]", 625)
+        if gauss is not None:
+            _number(gauss, f"{where}[2]")
+        try:
+            random.Random().setstate((version, tuple(words), gauss))
+        except (TypeError, ValueError, OverflowError) as exc:
+            _fail(where, f"is not a state of Python's generator ({exc})")
+
+    def cache(self, rows: list[Any], evaluations: int) -> None:
+        n, seen = self.n, set()
+        for i, row in enumerate(rows):
+            at = f"ga.cache[{i}]"
+            row = _list(row, at)
+            if len(row) not in (n + 1, 2 * n + 1):
+                _fail(
+                    at,
+                    f"has {len(row)} values, not {n} genes and the fitness ({n + 1}), "
+                    f"then perhaps the {n} genes they moved to ({2 * n + 1})",
+                )
+            key = tuple(self.genes(row[:n], at))
+            self.fitness(row[n], f"{at}[{n}] (the fitness)")
+            self.genes(row[n + 1 :], at, n + 1)
+            if key in seen:
+                _fail(at, "repeats the genes of an earlier row")
+            seen.add(key)
+        if len(rows) != evaluations:
+            _fail("ga.cache", f"has {len(rows)} rows, but ga.evaluations is {evaluations}")
+
+    # -- the refinement's snapshot -----------------------------------------------------
+
+    def refine(self, state: dict[str, Any]) -> None:
+        s = self.settings
+        if s["refine_evaluations"] == 0:
+            _fail("phase", 'is "refine", but the settings switch the refinement off')
+        ga = _dict(state.get("ga"), "ga")
+        start = self.hall_of_fame(ga, "ga")[0]
+        ga_rows = self.ga_logbook(ga, "ga", "generations")
+        reason = ga.get("stop_reason", _MISSING)
+        if reason not in ("generation limit", "threshold"):
+            _fail("ga.stop_reason", f"is {_show(reason)}, not a reason to go on to refine")
+        if start < s["refine_target_mm"]:
+            _fail("ga.hall_of_fame[0]", "is below the refinement target: it was not refined")
+        rows = _list(state.get("logbook", _MISSING), "logbook")
+        if rows[: len(ga_rows)] != ga_rows:
+            _fail("logbook", "does not start with the GA's rows (ga.logbook)")
+        first_gen = ga["generations"] + 1
+        self.logbook(rows, "logbook", "refine", len(ga_rows), first_gen)
+        iterations = len(rows) - len(ga_rows)
+        _get(state, "elapsed_s", "", _number, 0.0)
+
+        refine = _dict(state.get("refine"), "refine")
+        gen = _get(refine, "gen", "refine", _int)
+        if gen != first_gen + iterations:
+            _fail(
+                "refine.gen",
+                f"is {gen}, but the logbook has {iterations} refinement rows "
+                f"from generation {first_gen} (next: {first_gen + iterations})",
+            )
+        evaluations = _get(refine, "evaluations", "refine", _int, 0, s["refine_evaluations"])
+        if evaluations != iterations * self.lam:
+            _fail(
+                "refine.evaluations",
+                f"is {evaluations}, but the logbook counts {iterations * self.lam}",
+            )
+        best = _get(refine, "best_fitness", "refine", self.fitness)
+        if best > start or (iterations and best != rows[-1]["best"]):
+            _fail("refine.best_fitness", f"is {_g(best)}, not the best of the logbook")
+        self.genes(
+            _list(refine.get("best_vector", _MISSING), "refine.best_vector", self.n),
+            "refine.best_vector",
+        )
+        self.strategy(_dict(refine.get("strategy", _MISSING), "refine.strategy"), iterations)
+        self.np_random(refine.get("np_random", _MISSING), "refine.np_random")
+
+    def strategy(self, saved: dict[str, Any], iterations: int) -> None:
+        """The CMA-ES state refine_cmaes restores: its attributes, the constants of its
+        size, and the arrays (see _cma_arrays)."""
+        where, n, lam = "refine.strategy", self.n, self.lam
+        fresh = vars(cma.Strategy(centroid=[0.5] * n, sigma=1.0, lambda_=lam))
+        for name in saved:
+            if name not in fresh:
+                _fail(where, f"has {_show(name)}, which is no part of a CMA-ES state")
+        for name in fresh:
+            if name not in saved:
+                _fail(f"{where}.{name}", "is missing")
+        for name in _CMA_CONSTANTS:
+            expected, value = fresh[name], saved[name]
+            if isinstance(expected, int):
+                same = type(value) is int and value == expected
+            elif np.shape(expected) == ():
+                same = math.isclose(_number(value, f"{where}.{name}"), expected, rel_tol=1e-12)
+            else:
+                values = _array(value, f"{where}.{name}", np.shape(expected))
+                same = np.allclose(values, expected, rtol=1e-12, atol=0)
+            if not same:
+                _fail(
+                    f"{where}.{name}",
+                    f"is {_show(value)}, not the value of CMA-ES with {n} genes and {lam} samples",
+                )
+        params = _dict(saved["params"], f"{where}.params")
+        if set(params) - {"lambda_", "cmatrix"} or params.get("lambda_") != lam:
+            _fail(f"{where}.params", f"is not {{lambda_: {lam}}}, perhaps with a cmatrix")
+        if "cmatrix" in params:
+            _array(params["cmatrix"], f"{where}.params.cmatrix", (n, n))
+        with np.errstate(all="ignore"):  # an overflow is refused below, not warned about
+            _cma_arrays(saved, where, n, fresh["chiN"])
+        _number(saved["cond"], f"{where}.cond")
+        if _int(saved["update_count"], f"{where}.update_count") != iterations:
+            _fail(
+                f"{where}.update_count",
+                f"is {saved['update_count']}, but the logbook has {iterations} refinement rows",
+            )
+
+    def np_random(self, value: Any, where: str) -> None:
+        kind, words, pos, has_gauss, cached = _list(value, where, 5)
+        if kind != "MT19937":
+            _fail(f"{where}[0]", f'is {_show(kind)}, not "MT19937"')
+        words = _mt_words(words, f"{where}[1]", 624)
+        _int(pos, f"{where}[2]", 0, 624)
+        _int(has_gauss, f"{where}[3]", 0, 1)
+        _number(cached, f"{where}[4]")
+        try:
+            np.random.RandomState().set_state(
+                (kind, np.array(words, dtype=np.uint32), pos, has_gauss, cached)
+            )
+        except (TypeError, ValueError, OverflowError) as exc:
+            _fail(where, f"is not a state of numpy's generator ({exc})")
+
+
+#: CMA-ES's constants, which follow from the number of genes and samples.
+_CMA_CONSTANTS = (
+    "dim",
+    "lambda_",
+    "mu",
+    "weights",
+    "mueff",
+    "chiN",
+    "cc",
+    "cs",
+    "ccov1",
+    "ccovmu",
+    "damps",
+)
+
+
+def _cma_arrays(saved: dict[str, Any], where: str, n: int, chi_n: float) -> None:
+    """CMA-ES's arrays of the right shapes, the centroid inside the scaled bounds, C
+    consistent with its eigen decomposition (B, diagD, BD), and no step size or evolution
+    path from which the next iterations would overflow (a run keeps them far below)."""
+    centroid = _array(saved["centroid"], f"{where}.centroid", (n,))
+    if np.any(centroid < -1e-9) or np.any(centroid > 1 + 1e-9):
+        _fail(f"{where}.centroid", "lies outside [0, 1], the bounds scaled")
+    c = _array(saved["C"], f"{where}.C", (n, n))
+    b = _array(saved["B"], f"{where}.B", (n, n))
+    diag_d = _array(saved["diagD"], f"{where}.diagD", (n,))
+    bd = _array(saved["BD"], f"{where}.BD", (n, n))
+    scale = float(np.abs(c).max())
+    if not 0 < scale < math.inf or not np.allclose(c, c.T, rtol=0, atol=1e-9 * scale):
+        _fail(f"{where}.C", "is not a symmetric covariance matrix")
+    if np.any(diag_d <= 0) or np.any(np.diff(diag_d) < 0):
+        _fail(f"{where}.diagD", "is not ascending and > 0 (roots of the eigenvalues of C)")
+    if not np.allclose(b.T @ b, np.eye(n), rtol=0, atol=1e-8):
+        _fail(f"{where}.B", "is not orthonormal (the eigenvectors of C)")
+    if not np.allclose(bd, b * diag_d, rtol=1e-9, atol=1e-12 * diag_d[-1]):
+        _fail(f"{where}.BD", "is not B scaled by diagD")
+    if not np.allclose(bd @ bd.T, c, rtol=0, atol=1e-8 * scale):
+        _fail(f"{where}.C", "does not match its eigen decomposition (B, diagD)")
+    sigma = _number(saved["sigma"], f"{where}.sigma", 0.0)
+    if sigma == 0:
+        _fail(f"{where}.sigma", "is 0, must be > 0")
+    if sigma * diag_d[-1] > 1e3:
+        spread = _g(sigma * diag_d[-1])
+        _fail(f"{where}.sigma", f"is {_g(sigma)}: samples would spread {spread} bound widths")
+    if np.linalg.norm(_array(saved["ps"], f"{where}.ps", (n,))) > 100 * chi_n:
+        _fail(f"{where}.ps", "is longer than a CMA-ES path becomes (100 x chiN)")
+    if sigma * np.linalg.norm(_array(saved["pc"], f"{where}.pc", (n,))) > 1e6:
+        _fail(f"{where}.pc", "is longer than a CMA-ES path becomes (1e6 widths / sigma)")
