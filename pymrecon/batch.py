@@ -5,9 +5,10 @@ shapes only collide with shapes of the same candidate (collision filters), so ca
 never touch each other. Every step reads all bodies as ``pymunk.batch`` does, computes every
 wheel force and every pair's gap in the compiled kernel (pymrecon.core.kernel) and writes
 the forces back, all in compiled code (:meth:`pymrecon.simulation.Stepper.run`). A
-candidate whose vehicles are both at rest leaves the space and the work. Results agree
-with :func:`pymrecon.simulation.simulate_motion` to rounding, and do not depend on which
-other candidates share the space (tests/test_batch.py).
+candidate whose vehicles are both at rest leaves the space and the work, at a cost that
+does not grow with the candidates left (:meth:`pymrecon.simulation.Stepper.remove`).
+Results agree with :func:`pymrecon.simulation.simulate_motion` to rounding, and do not
+depend on which other candidates share the space (tests/test_batch.py).
 """
 
 from __future__ import annotations
@@ -18,7 +19,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pymunk
-import pymunk.batch as batch
 from numpy.typing import NDArray
 
 from pymrecon.scenario import Scene, SimulationSettings
@@ -30,6 +30,7 @@ from pymrecon.simulation import (
     VehiclePairs,
     add_vehicle,
     new_space,
+    space_order,
 )
 
 Vec = NDArray[np.float64]
@@ -93,26 +94,20 @@ def simulate_many(
     pairs = VehiclePairs(space, bodies, [(2 * c, 2 * c + 1) for c in range(k)], held=True)
     constants = MotionConstants.of(starts, scene, dt).packed(dt)
 
-    body_ids = np.array([body.id for body, _ in bodies], dtype=np.uintp)
-    by_id = np.argsort(body_ids)
     rest_pos = np.zeros((len(starts), 2))
     rest_heading = np.zeros(len(starts))
     end_time = np.zeros(k)
     limit_hit = np.zeros(k, dtype=bool)
     max_steps = math.ceil(settings.time_limit_s / dt - 1e-9)
 
-    id_buffer = batch.Buffer()
-    stepper: Stepper | None = None
-    step = 0
+    order = space_order(space, [body for body, _ in bodies])
+    stepper = Stepper(pairs, constants, dt, order, order // 2, k)
+    step, resume = 0, False
     while True:
-        if stepper is None:  # first step, or bodies left: Chipmunk reorders its body array
-            id_buffer.clear()
-            batch.get_space_bodies(space, batch.BodyFields.BODY_ID, id_buffer)
-            ids = np.frombuffer(id_buffer.int_buf(), dtype=np.uintp)
-            order = by_id[np.searchsorted(body_ids, ids, sorter=by_id)]
-            cand = order // 2
-            stepper = Stepper(pairs, constants, dt, order, cand, k)
-        step, raw, _ = stepper.run(step, max_steps)  # until a candidate rests, or the limit
+        # until a candidate rests, or the limit
+        step, raw, _ = stepper.run(step, max_steps, resume=resume)
+        order = stepper.order[: stepper.live]  # the bodies left, in the space's order
+        cand = stepper.candidate[: stepper.live]
         moving = stepper.moving  # -1: candidate gone, 0: at rest, else still moving
         if step >= max_steps:
             limit_hit[moving > 0] = True
@@ -125,10 +120,10 @@ def simulate_many(
         rest_pos[order[finished]] = state[:, 0:2] - offsets[cand[finished]]
         rest_heading[order[finished]] = state[:, 2]
         end_time[done] = step * dt
-        pairs.remove(order[finished].tolist())
         if len(finished) == len(order):
             break
-        stepper = None  # read the remaining bodies again, in their new order
+        stepper.remove(finished)  # the others resume with this step's forces
+        resume = True
 
     return [
         BatchRest(

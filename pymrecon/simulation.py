@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
@@ -50,6 +51,40 @@ READ_FIELDS = (
 WRITE_FIELDS = batch.BodyFields.FORCE | batch.BodyFields.TORQUE
 
 
+class _Spares:
+    """``pymunk.batch.Buffer`` objects for reuse: a Buffer never frees its C arrays, so a
+    process makes only as many as it ever uses at once and passes them on (a read buffer's
+    arrays stay as large as the most bodies it has read). Two kinds, never mixed: buffers
+    Chipmunk fills (read), whose arrays Chipmunk grows, and buffers whose float array is
+    set to a numpy array (write), which Chipmunk must never grow."""
+
+    def __init__(self) -> None:
+        self._free: list[batch.Buffer] = []
+
+    def take(self) -> batch.Buffer:
+        try:
+            buffer = self._free.pop()
+        except IndexError:  # none free (list.pop and append are atomic: threads are safe)
+            buffer = batch.Buffer()
+        buffer.clear()
+        return buffer
+
+    def give(self, buffer: batch.Buffer) -> None:
+        self._free.append(buffer)
+
+    def lend(self, owner: object) -> batch.Buffer:
+        """A buffer that comes back when ``owner`` is collected."""
+        buffer = self.take()
+        weakref.finalize(owner, self.give, buffer)
+        return buffer
+
+
+#: Spare buffers that Chipmunk reads into (bodies' states, body ids).
+READ_BUFFERS = _Spares()
+#: Spare buffers holding forces to write (their float array set to a numpy array).
+WRITE_BUFFERS = _Spares()
+
+
 def _probe_batch_layout() -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     """Column orders of pymunk.batch buffers, found by experiment (the module is
     experimental and its order has changed between releases, 7.3 to 7.4).
@@ -64,14 +99,16 @@ def _probe_batch_layout() -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     body.velocity = (14.0, 15.0)
     body.angular_velocity = 16.0
     space.add(body, pymunk.Circle(body, 1.0))
-    buf = batch.Buffer()
+    buf = READ_BUFFERS.take()
     batch.get_space_bodies(space, READ_FIELDS, buf)
     raw = np.frombuffer(buf.float_buf(), dtype=float).tolist()
+    READ_BUFFERS.give(buf)
     read = np.array([raw.index(v) for v in (11.0, 12.0, 13.0, 14.0, 15.0, 16.0)], dtype=np.intp)
     values = np.array([21.0, 22.0, 23.0])
-    out = batch.Buffer()
+    out = WRITE_BUFFERS.take()
     out.set_float_buf(values)
     batch.set_space_bodies(space, WRITE_FIELDS, out)
+    WRITE_BUFFERS.give(out)
     got = [body.force.x, body.force.y, body.torque]
     write = np.array([values.tolist().index(v) for v in got], dtype=np.intp)
     return read, write
@@ -157,6 +194,13 @@ class DirectChipmunk:
             self._view_of = arr.arr
         return self._view
 
+    def keep(self, bodies: int) -> NDArray[np.float64]:
+        """The last read's view, cut to its first ``bodies`` rows: bodies left the space
+        since, and the next read fills that much of the same memory."""
+        assert self._view is not None
+        self._view = self._view[:bodies]
+        return self._view
+
     def write(self) -> None:
         """Apply the write buffer (force and torque) to every body."""
         self._write_arr.num = 0
@@ -214,22 +258,26 @@ def _probe_direct() -> bool:
             body = pymunk.Body(2.0, 3.0)
             body.position, body.velocity, body.angular_velocity = (x, 0.1), (vx, 0.2), 0.5
             space.add(body, pymunk.Poly.create_box(body, (2.0, 1.0)))
-        read, write = batch.Buffer(), batch.Buffer()
+        read, write = READ_BUFFERS.take(), WRITE_BUFFERS.take()
         forces = np.array([[1.0, -2.0, 0.5], [-1.5, 0.5, -0.25]])
         write.set_float_buf(forces)
         fast = DirectChipmunk(space, read, write) if direct else None
         out: list[float] = []
-        for _ in range(40):
-            if fast is not None:
-                out += fast.read().ravel().tolist()
-                fast.write()
-                fast.step(0.01)
-            else:
-                read.clear()
-                batch.get_space_bodies(space, READ_FIELDS, read)
-                out += np.frombuffer(read.float_buf(), dtype=float).tolist()
-                batch.set_space_bodies(space, WRITE_FIELDS, write)
-                space.step(0.01)
+        try:
+            for _ in range(40):
+                if fast is not None:
+                    out += fast.read().ravel().tolist()
+                    fast.write()
+                    fast.step(0.01)
+                else:
+                    read.clear()
+                    batch.get_space_bodies(space, READ_FIELDS, read)
+                    out += np.frombuffer(read.float_buf(), dtype=float).tolist()
+                    batch.set_space_bodies(space, WRITE_FIELDS, write)
+                    space.step(0.01)
+        finally:
+            READ_BUFFERS.give(read)
+            WRITE_BUFFERS.give(write)
         return out
 
     try:
@@ -240,6 +288,44 @@ def _probe_direct() -> bool:
 
 #: Whether steppers call Chipmunk directly (else through pymunk.batch and Space.step).
 DIRECT = _probe_direct()
+
+
+def space_order(space: pymunk.Space, bodies: Sequence[pymunk.Body]) -> NDArray[np.intp]:
+    """The index in ``bodies`` of each body of the space, in the order Chipmunk keeps them
+    (that of every batched read and write)."""
+    buffer = READ_BUFFERS.take()
+    try:
+        batch.get_space_bodies(space, batch.BodyFields.BODY_ID, buffer)
+        ids = np.frombuffer(buffer.int_buf(), dtype=np.uintp).copy()
+    finally:
+        READ_BUFFERS.give(buffer)
+    body_ids = np.array([body.id for body in bodies], dtype=np.uintp)
+    by_id = np.argsort(body_ids)
+    return by_id[np.searchsorted(body_ids, ids, sorter=by_id)]
+
+
+def _probe_removal() -> bool:
+    """Whether removing a body from a space puts the space's last body in its place, all
+    else in order (Chipmunk's cpArrayDeleteObj), as :meth:`Stepper.remove` assumes."""
+    try:
+        space = pymunk.Space()
+        bodies = [pymunk.Body(1.0, 1.0) for _ in range(9)]
+        for i, body in enumerate(bodies):
+            space.add(body, *([pymunk.Circle(body, 1.0)] if i % 2 else []))
+        expected = list(range(len(bodies)))
+        for i in (2, 8, 0, 3, 4, 5):  # from the middle, the last, the first
+            space.remove(bodies[i], *bodies[i].shapes)
+            r = expected.index(i)
+            expected[r] = expected[-1]
+            expected.pop()
+        return space_order(space, bodies).tolist() == expected
+    except Exception:  # any change of Pymunk's internals: lay the rows out again
+        return False
+
+
+#: Whether :meth:`Stepper.remove` follows Chipmunk's body order by itself (else it reads the
+#: order of the bodies left and lays out every row again).
+REMOVAL_MIRRORED = _probe_removal()
 
 
 @dataclass(frozen=True)
@@ -434,11 +520,16 @@ class Stepper:
     """Steps the bodies of a space: one ``pymunk.batch`` read of them all, one call of the
     compiled kernel (rest test and wheel and aero forces of every body, the gap of every
     pair), one write of the forces, one Pymunk step. Buffers and constants are laid out
-    once per body order.
+    once, in the space's body order, and follow it as bodies leave.
 
     Row r of the space's body array is body ``order[r]`` of ``pairs`` and of ``constants``
     (:meth:`MotionConstants.packed`) (default: the order added), and belongs to candidate
-    ``candidate[r]`` (default: all to one).
+    ``candidate[r]`` (default: all to one). Bodies that leave (:meth:`remove`) take their
+    rows with them: the first :attr:`live` rows of :attr:`order` and :attr:`candidate` are
+    the space's bodies.
+
+    The ``pymunk.batch`` buffers are borrowed from :data:`READ_BUFFERS` and
+    :data:`WRITE_BUFFERS` and go back when the stepper is collected.
     """
 
     def __init__(
@@ -454,19 +545,23 @@ class Stepper:
         n = len(order)
         self.pairs = pairs
         self.dt = dt
-        self.order = order
-        self.read = batch.Buffer()
-        self.write = batch.Buffer()
+        self.order = np.array(order, dtype=np.intp)  # its own: rows move when bodies leave
+        self.live = n  #: rows (bodies) in the space
+        self.read = READ_BUFFERS.lend(self)
+        self.write = WRITE_BUFFERS.lend(self)
         self.out = np.zeros((n, 3))
         self.write.set_float_buf(self.out)
         self.rest = np.zeros(n, dtype=bool)  #: bodies at rest at the last :meth:`forces`
-        self.moving = np.zeros(candidates, dtype=np.intp)  #: moving bodies per candidate
-        self.candidate = np.zeros(n, dtype=np.intp) if candidate is None else candidate
+        #: moving bodies per candidate at the last :meth:`forces` (-1: none in the space)
+        self.moving = np.zeros(candidates, dtype=np.intp)
+        self.candidate = (
+            np.zeros(n, dtype=np.intp) if candidate is None else np.array(candidate, np.intp)
+        )
         self._constants = constants[order]
-        row_of = np.full(len(pairs.partner), -1, dtype=np.intp)
-        row_of[order] = np.arange(n)
+        self._row_of = np.full(len(pairs.partner), -1, dtype=np.intp)  #: body to row
+        self._row_of[order] = np.arange(n)
         partner = pairs.partner[order]
-        self._partner = np.where(partner >= 0, row_of[np.maximum(partner, 0)], -1)
+        self._partner = np.where(partner >= 0, self._row_of[np.maximum(partner, 0)], -1)
         self._held = pairs.held[order]
         self._near = pairs.near[order]
         near = NEAR_GAP_M + MAX_APPROACH_MPS * dt
@@ -530,13 +625,62 @@ class Stepper:
         batch.set_space_bodies(self.pairs.space, WRITE_FIELDS, self.write)
         self.pairs.space.step(self.dt)
 
-    def run(self, step: int, max_steps: int) -> tuple[int, NDArray[np.float64], int]:
+    def remove(self, rows: NDArray[np.intp]) -> None:
+        """Take the bodies of these rows (and their shapes) out of the space, and their
+        rows out of the stepper; the forces :meth:`forces` gave the others stand. O(1) a
+        body where Chipmunk's order of the bodies left is known (:data:`REMOVAL_MIRRORED`),
+        else every row is laid out again."""
+        bodies = self.order[rows]
+        self.pairs.remove(bodies.tolist())
+        if REMOVAL_MIRRORED:
+            self.live = kernel.remove_rows(
+                bodies,
+                self.live,
+                self._row_of,
+                self.order,
+                self.candidate,
+                self._constants,
+                self._partner,
+                self._held,
+                self._near,
+                self.out,
+                self.rest,
+            )
+        else:
+            self._lay_out(space_order(self.pairs.space, [b for b, _ in self.pairs.bodies]))
+
+    def _lay_out(self, order: NDArray[np.intp]) -> None:
+        """Rows in this order of the bodies (those left in the space, in Chipmunk's order)."""
+        n = len(order)
+        old = self._row_of[order]
+        partner = self._partner[old]
+        partner_body = np.where(partner >= 0, self.order[np.maximum(partner, 0)], -1)
+        self._row_of[:] = -1
+        self._row_of[order] = np.arange(n)
+        for rows in (self.order, self.candidate, self._constants, self._held, self._near):
+            rows[:n] = rows[old]
+        self.out[:n], self.rest[:n] = self.out[old], self.rest[old]
+        self._partner[:n] = np.where(
+            partner_body >= 0, self._row_of[np.maximum(partner_body, 0)], -1
+        )
+        self.live = n
+
+    def run(
+        self, step: int, max_steps: int, resume: bool = False
+    ) -> tuple[int, NDArray[np.float64], int]:
         """:meth:`state`, :meth:`forces` and :meth:`advance` from ``step`` on, until a
         candidate has every body at rest or ``max_steps`` is reached (in the compiled loop
         where it can run). Returns that step, the state read there and the number of
-        candidates at rest."""
+        candidates at rest. With ``resume``, ``step`` is where the last run returned, before
+        ``max_steps`` (bodies may have left since): its forces stand, and the run begins
+        with their :meth:`advance`."""
+        if resume and step >= max_steps:
+            raise ValueError("a run ended at the step limit does not resume")
         if self._direct is not None and self._direct.loop is not None:
-            return self._run_compiled(self._direct, step, max_steps)
+            return self._run_compiled(self._direct, step, max_steps, resume)
+        if resume:
+            self.advance(step)
+            step += 1
         return self._run_python(step, max_steps)
 
     def _run_python(self, step: int, max_steps: int) -> tuple[int, NDArray[np.float64], int]:
@@ -549,11 +693,18 @@ class Stepper:
             step += 1
 
     def _run_compiled(
-        self, direct: DirectChipmunk, step: int, max_steps: int
+        self, direct: DirectChipmunk, step: int, max_steps: int, resume: bool
     ) -> tuple[int, NDArray[np.float64], int]:
         """:meth:`run` with the steps in kernel.run_steps, back in Python for events."""
         assert direct.loop is not None
-        raw = direct.read()
+        if resume:
+            raw = direct.keep(self.live)
+            direct.write()
+            self.pairs.clock[0] = step * self.dt
+            direct.step(self.dt)
+            step += 1
+        else:
+            raw = direct.read()
         moved_at = -1
         while True:
             step, why = kernel.run_steps(

@@ -10,6 +10,8 @@ Pymunk's collision detection at all.
 
 :func:`run_steps` runs many steps of a space in one call, each a read of every body,
 :func:`step`, a write of the forces and Chipmunk's step, through Chipmunk's own functions.
+:func:`remove_rows` keeps the rows of those arrays in Chipmunk's order when bodies leave
+the space (no new layout of them all).
 
 Numpy alone spent most of a step on the overhead of some forty small array calls;
 compiled, the kernel costs less than Pymunk's own step. Plain IEEE arithmetic (no
@@ -238,3 +240,47 @@ def run_steps(
         clock[0] = i * dt
         space_step(space, dt)
         i += 1
+
+
+@njit(cache=True, nogil=True)
+def remove_rows(
+    bodies: NDArray[np.intp],
+    live: int,
+    row_of: NDArray[np.intp],
+    order: NDArray[np.intp],
+    candidate: NDArray[np.intp],
+    constants: NDArray[np.float64],
+    partner: NDArray[np.intp],
+    held: NDArray[np.bool_],
+    near: NDArray[np.bool_],
+    out: NDArray[np.float64],
+    rest: NDArray[np.bool_],
+) -> int:
+    """The rows of a space's first ``live`` bodies after ``bodies`` leave it, one by one in
+    that order, as Chipmunk keeps its body array: the last body takes the place of each
+    one leaving (O(1) a body, nothing else moves). Returns the rows left.
+
+    ``row_of`` (body to row, -1: gone) and ``order`` (row to body) follow; so do the rows
+    of the other arrays, the arguments of :func:`step` (``partner`` holds rows: a body
+    whose partner leaves has none).
+    """
+    for b in bodies:
+        r = row_of[b]
+        last = live - 1
+        if partner[r] >= 0:
+            partner[partner[r]] = -1
+        if r != last:
+            order[r] = order[last]
+            row_of[order[r]] = r
+            candidate[r] = candidate[last]
+            constants[r, :] = constants[last, :]
+            partner[r] = partner[last]
+            if partner[r] >= 0:
+                partner[partner[r]] = r
+            held[r] = held[last]
+            near[r] = near[last]
+            out[r, :] = out[last, :]
+            rest[r] = rest[last]
+        row_of[b] = -1
+        live -= 1
+    return live
