@@ -1,6 +1,7 @@
 """A scenario script: build a case in Python, make its evidence, reconstruct it.
 
     python scenarios/build_in_python.py [--population 40] [--generations 10] [--workers 2]
+        [--out DIR]
 
 A van (A) runs into the right side of a small car (B) turning left in front of it. The
 pre-impact state is the truth; its simulated rest positions become the evidence, and the
@@ -25,6 +26,7 @@ from pymrecon import (
     reconstruct,
     simulate,
 )
+from pymrecon.io.rundir import RunDirectory
 
 
 def build() -> Scenario:
@@ -111,8 +113,11 @@ def main() -> None:
             f"heading error {error[key]['heading_deg']:+.2f} deg"
         )
     if args.out:
-        for path in result.write(args.out):
-            print(f"wrote {path}")
+        # one run at a time in a folder, and nothing stale left beside the new results
+        with RunDirectory(args.out, force=True):
+            for path in result.write(args.out):
+                print(f"wrote {path}")
+        print(f"render it with: pymrecon render {args.out}")
 
 
 if __name__ == "__main__":

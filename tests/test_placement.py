@@ -59,7 +59,8 @@ def test_bounded_rigid_fit_stays_inside_and_is_the_best_there(seed, turn_limit, 
     a, b = points - pivot[:, None], target - pivot[:, None]
     for t in np.linspace(0.0, 1.0, 201):
         grid = turn_low + t * (turn_high - turn_low)
-        assert np.all(error <= fitted_squared_error(a, b, grid, shift_low, shift_high)[1] + 1e-9)
+        at_grid = fitted_squared_error(a, b, grid, shift_low, shift_high)[1]
+        assert np.all(error <= at_grid + 1e-9 * (1.0 + at_grid))  # the search's tolerance
 
 
 def _problem(name):

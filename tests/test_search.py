@@ -251,17 +251,17 @@ def test_cli_reconstruct_writes_results_and_refuses_a_used_directory(tmp_path):
     assert data["run"]["seed"] == 4 and data["run"]["settings"]["population"] == 8
     again = run_cli(*args)
     assert again.returncode == 2
-    assert again.stderr.strip().splitlines() == [
-        f"pymrecon: error: --out: {out} is not empty: "
-        "choose a new directory, or --force to overwrite"
-    ]
+    lines = again.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"pymrecon: error: --out: {out}: is not empty")
+    assert "--force" in lines[0] and "--resume" in lines[0]
     quiet = run_cli(*args, "--force", "--quiet")
     assert quiet.returncode == 0 and quiet.stderr == ""
     assert json.loads((out / "result.json").read_text())["solution"] == data["solution"]
     bad = run_cli(
         "reconstruct", SCENARIOS / "oblique_rear.toml", "--out", tmp_path / "x", "--elite", "500"
     )
-    assert bad.returncode == 2 and "--elite: must be >= 0 and below the population" in bad.stderr
+    assert bad.returncode == 2 and "--elite: elite = 500 (--elite" in bad.stderr
+    assert "must be >= 0 and below the population, with population = 100" in bad.stderr
 
 
 def test_scenario_script_builds_a_case_whose_truth_reproduces_its_evidence():

@@ -3,17 +3,20 @@
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
-import json
 import platform
+from dataclasses import replace
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pymrecon import __version__
+from pymrecon.errors import InputError
+from pymrecon.io import jsontext
 from pymrecon.io.atomic import write_bytes_atomic, write_text_atomic
 from pymrecon.io.export import forward_to_dict
-from pymrecon.scenario import VEHICLE_KEYS
+from pymrecon.scenario import VEHICLE_KEYS, Scenario
 from pymrecon.search.ga import LOGBOOK_COLUMNS
 from pymrecon.search.genes import physical_values, unit_of
 from pymrecon.units import wrap_deg
@@ -121,8 +124,9 @@ def result_to_dict(result: ReconstructionResult) -> dict[str, Any]:
                 result.scenario.crush_weight_mm_per_kj * abs(solution["crush"]["mismatch_kj"]), 3
             ),
         }
-    if not best.physical:
-        out["warning"] = "no physical candidate was found: the best fitness is a penalty"
+    out["converged"] = result.converged
+    out["genes_at_bounds"] = result.genes_at_bounds
+    out["warnings"] = result.warnings()
     error = truth_error(result)
     if error is not None:
         out["truth_error"] = error
@@ -158,17 +162,36 @@ def write_results(result: ReconstructionResult, directory: str | Path) -> list[P
         for i, s in enumerate(result.hall_of_fame)
     ]
     files = {
-        "result.json": json.dumps(data, indent=2) + "\n",
+        "result.json": "",  # with the scenario's hash, below
         "logbook.csv": logbook_csv(result.logbook),
-        "logbook.json": json.dumps(logbook, indent=2) + "\n",
-        "hall_of_fame.json": json.dumps(hall, indent=2) + "\n",
+        "logbook.json": jsontext.dumps(logbook, indent=2) + "\n",
+        "hall_of_fame.json": jsontext.dumps(hall, indent=2) + "\n",
     }
+    scenario_bytes = scenario_file_bytes(result.scenario)
+    data["scenario_sha256"] = hashlib.sha256(scenario_bytes).hexdigest()
+    files["result.json"] = jsontext.dumps(data, indent=2) + "\n"
     paths = []
     for name, text in files.items():
         write_text_atomic(d / name, text)
         paths.append(d / name)
-    source = result.scenario.source
-    if source and Path(source).is_file():  # what `pymrecon render DIR` re-simulates from
-        write_bytes_atomic(d / SCENARIO_COPY, Path(source).read_bytes())
-        paths.append(d / SCENARIO_COPY)
+    write_bytes_atomic(d / SCENARIO_COPY, scenario_bytes)  # what `pymrecon render DIR` reads
+    paths.append(d / SCENARIO_COPY)
     return paths
+
+
+def scenario_file_bytes(scenario: Scenario) -> bytes:
+    """The scenario as a file: its source file's bytes (comments and layout kept) where
+    that file still holds this scenario, else the scenario written out anew."""
+    from pymrecon.io.scenario_file import load_scenario
+
+    source = scenario.source
+    if source and Path(source).is_file():
+        try:
+            on_disk = load_scenario(source)
+        except InputError:
+            on_disk = None
+        if on_disk is not None and replace(on_disk, source=None) == replace(scenario, source=None):
+            return Path(source).read_bytes()
+    from pymrecon.io.scenario_file import scenario_to_toml
+
+    return scenario_to_toml(scenario).encode("utf-8")

@@ -137,6 +137,11 @@ class SearchSettings:
         return replace(self, **{k: v for k, v in overrides.items() if v is not None})
 
 
+class NoPhysicalCandidate(Exception):
+    """Not one candidate of the initial population (after the repair's redraws) is a
+    physical impact: the bounds, not the search, are at fault."""
+
+
 @dataclass(frozen=True)
 class GAOutcome:
     """What the loop produced: the logbook, the final population and the hall of fame."""
@@ -226,6 +231,7 @@ def run_ga(
     on_generation: Callable[[dict[str, Any]], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
     resume: dict[str, Any] | None = None,
+    batch_progress: Callable[..., None] | None = None,
 ) -> GAOutcome:
     """Evolve a population over ``space``; ``evaluate_many`` scores gene vectors (and, if
     it returns (fitness, genes) pairs, moves each candidate to its returned genes).
@@ -234,7 +240,8 @@ def run_ga(
     state (population, hall of fame, logbook, cache and the generator's state); ``resume``
     takes such a snapshot and continues exactly as the uninterrupted run would.
     ``should_stop`` is asked after every generation (Ctrl-C): the run then ends there with
-    stop reason "interrupted".
+    stop reason "interrupted". ``batch_progress(done, total, "checking")`` hears how far
+    the repair of a generation has got.
     With ``feasible`` and ``settings.repair_tries`` > 0, a candidate whose impact is not
     physical is drawn again (initial draw, or the same parents' crossover or mutation) up
     to that many times before it is evaluated, so the evaluations go to physical ones.
@@ -283,7 +290,11 @@ def run_ga(
         physical = feasible([list(ind) for ind in individuals])
         checks += len(individuals)
         out = []
-        for ind, ok, redraw in zip(individuals, physical, redraws, strict=True):
+        if batch_progress is not None:
+            batch_progress(0, len(individuals), "checking")
+        for i, (ind, ok, redraw) in enumerate(zip(individuals, physical, redraws, strict=True)):
+            if batch_progress is not None and i % 256 == 255:
+                batch_progress(i, len(individuals), "checking")
             for _ in range(settings.repair_tries):
                 if ok:
                     break
@@ -360,6 +371,11 @@ def run_ga(
         population = [drawn() for _ in range(settings.population)]
         if settings.repair_tries:
             population = repaired(population, [drawn] * len(population))
+        if feasible is not None and not any(feasible([list(ind) for ind in population])):
+            raise NoPhysicalCandidate(
+                f"none of the {len(population)} initial candidates (each drawn up to "
+                f"{settings.repair_tries + 1} times) is a physical impact"
+            )
         gen = 0
         entry = record(gen, evaluate(population))
     else:

@@ -198,6 +198,31 @@ def truth_outside_bounds(scenario: Scenario, space: GeneSpace) -> list[str]:
     ]
 
 
+#: A gene this close to a bound (as a fraction of its range) is reported as on it.
+AT_BOUND_FRACTION = 1e-3
+
+
+def genes_at_bounds(space: GeneSpace, vector: NDArray[np.float64] | list[float]) -> dict[str, str]:
+    """The searched genes of ``vector`` that lie on a bound ("low" or "high"), by name: the
+    bounds, not the evidence, decided them. A heading or collided part whose range goes all
+    the way round has no bound."""
+    out = {}
+    for gene, value in zip(space.genes, vector, strict=True):
+        quantity = gene.name.rpartition(".")[2]
+        if quantity == "heading_deg" and gene.width >= 360.0 - 1e-9:
+            continue
+        if quantity == "part_m":
+            perimeter = space.perimeters_m[gene.name.partition(".")[0]]
+            if gene.width >= perimeter - 1e-9:
+                continue
+        tolerance = AT_BOUND_FRACTION * gene.width
+        if value <= gene.low + tolerance:
+            out[gene.name] = "low"
+        elif value >= gene.high - tolerance:
+            out[gene.name] = "high"
+    return out
+
+
 def physical_values(pre: PreImpact, impact: ImpactModel) -> dict[str, float]:
     """Every gene quantity of a physical state, by gene name."""
     out = {

@@ -3,35 +3,81 @@
 from __future__ import annotations
 
 import logging
-import signal
 import time
 from collections.abc import Callable
-from concurrent.futures import Executor, ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
+from concurrent.futures import Executor
 from contextlib import ExitStack
 from dataclasses import replace
 from typing import Any
 
 from pymrecon.errors import InputError
 from pymrecon.scenario import Scenario
-from pymrecon.search.ga import SearchSettings, rows_of, run_ga
+from pymrecon.search.diagnose import explain_no_physical_impact
+from pymrecon.search.ga import NoPhysicalCandidate, SearchSettings, rows_of, run_ga
 from pymrecon.search.problem import PENALTY_MM, ReconstructionProblem
 from pymrecon.search.refine import refine_cmaes
 from pymrecon.search.result import ReconstructionResult, Solution
+from pymrecon.search.workers import (
+    WorkerError,
+    WorkerPool,
+    spaces_for,
+    split,
+    usable_workers,
+)
+
+__all__ = [
+    "BatchProgress",
+    "WorkerError",
+    "WorkerPool",
+    "chunked_evaluator",
+    "reconstruct",
+    "settings_from_scenario",
+]
 
 log = logging.getLogger("pymrecon")
 
 
-def settings_from_scenario(scenario: Scenario, **overrides: Any) -> SearchSettings:
-    """The scenario's [search] settings over the paper's defaults, then ``overrides``."""
+#: Settings checked against each other: a problem of the first names the others too.
+RELATED_SETTINGS = {
+    "elite": ("population",),
+    "refine_evaluations": ("refine_population",),
+}
+#: Called as a batch is worked through: (candidates done, candidates in the batch), and
+#: optionally what is done to them ("evaluating" by default, "checking" in the repair).
+BatchProgress = Callable[..., None]
+
+
+def settings_from_scenario(
+    scenario: Scenario, *, origin: str = "command line", **overrides: Any
+) -> SearchSettings:
+    """The scenario's [search] settings over the paper's defaults, then ``overrides``
+    (given on the ``origin``). A setting refused, alone or against another one, is named
+    with where it came from."""
     given = dict(scenario.search.settings) if scenario.search else {}
+    chosen = {k: v for k, v in overrides.items() if v is not None}
     try:
-        return SearchSettings(**given).updated(**overrides)
+        return SearchSettings(**{**given, **chosen})
     except InputError as exc:
-        field = exc.field if exc.field in overrides and overrides[exc.field] is not None else None
-        if field:
-            raise InputError(f"--{field.replace('_', '-')}", exc.problem) from None
-        raise exc.within("search", scenario.source) from None
+        field = exc.field
+        defaults = SearchSettings.__dataclass_fields__
+
+        def described(name: str) -> str:
+            if name in chosen:
+                return f"{name} = {chosen[name]!r} (--{name.replace('_', '-')}, {origin})"
+            if name in given:
+                return f"{name} = {given[name]!r} (search.{name} in {scenario.source})"
+            return f"{name} = {defaults[name].default!r} (the default)"
+
+        related = [r for r in RELATED_SETTINGS.get(field, ()) if r in chosen or r in given]
+        problem = exc.problem
+        if related or field in chosen:
+            problem = f"{described(field)} {exc.problem.split(', got ')[0]}"
+            if related:
+                problem += ", with " + ", ".join(described(r) for r in related)
+        if any(name in chosen for name in (field, *related)):
+            name = field if field in chosen else next(r for r in related if r in chosen)
+            raise InputError(f"--{name.replace('_', '-')}", problem) from None
+        raise InputError(f"search.{field}", problem, scenario.source) from None
 
 
 def chunked_evaluator(
@@ -39,20 +85,36 @@ def chunked_evaluator(
     executor: Executor | WorkerPool | None,
     chunks: int,
     placed: bool = False,
+    progress: BatchProgress | None = None,
 ) -> Any:
-    """Score candidates in ``chunks`` consecutive chunks, each simulated in a Pymunk space
-    of its own, on the executor's workers (or here, when there is none). The chunks depend
-    on ``chunks`` only, so the results do not depend on the executor or its workers.
-    Returns an :data:`EvaluateMany`, or with ``placed`` an :data:`EvaluateMoved` (the
-    candidates moved to their best placement)."""
+    """Score candidates in consecutive chunks, each simulated in a Pymunk space of its
+    own, on the executor's workers (or here, when there is none): ``chunks`` of them, more
+    for batches above :data:`pymrecon.search.workers.MAX_SPACE_CANDIDATES` per space. The
+    chunks depend on the batch and ``chunks`` only, so the results do not depend on the
+    executor or its workers. ``progress`` hears of each chunk done. Returns an
+    :data:`EvaluateMany`, or with ``placed`` an :data:`EvaluateMoved` (the candidates moved
+    to their best placement)."""
     method = problem.evaluate_placed_many if placed else problem.evaluate_many
 
     def evaluate_many(vectors: list[list[float]]) -> list[Any]:
-        n = max(1, min(chunks, len(vectors)))
-        bounds = [round(i * len(vectors) / n) for i in range(n + 1)]
-        parts = [vectors[bounds[i] : bounds[i + 1]] for i in range(n)]
-        mapper = executor.map if executor is not None else map
-        return [f for part in mapper(method, parts) for f in part]
+        parts = split(vectors, spaces_for(len(vectors), chunks))
+        done = [0]
+
+        def tick(out: list[Any]) -> None:
+            done[0] += len(out)
+            if progress is not None:
+                progress(done[0], len(vectors))
+
+        if progress is not None:
+            progress(0, len(vectors))
+        if isinstance(executor, WorkerPool):
+            results = executor.map(method, parts, on_result=tick)
+        else:
+            results = []
+            for out in (executor.map if executor is not None else map)(method, parts):
+                results.append(out)
+                tick(out)
+        return [f for part in results for f in part]
 
     return evaluate_many
 
@@ -67,6 +129,7 @@ def reconstruct(
     on_checkpoint: Callable[[dict[str, Any]], None] | None = None,
     resume: dict[str, Any] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    batch_progress: BatchProgress | None = None,
 ) -> ReconstructionResult:
     """Search the pre-impact state whose simulated rest positions match the evidence:
     the GA, then (``settings.refine_evaluations`` > 0) a CMA-ES refinement of its best.
@@ -75,34 +138,49 @@ def reconstruct(
     ``concurrent.futures`` executor. The result does not depend on either.
     ``on_checkpoint`` receives a JSON-ready snapshot after every generation or refinement
     iteration; ``resume`` continues from one, to the same result as an uninterrupted run.
-    ``should_stop`` (for Ctrl-C) ends the run after the current generation.
+    ``should_stop`` (for Ctrl-C) ends the run after the current generation;
+    ``batch_progress`` hears how far the evaluation of each batch has got.
+    ``workers`` is capped at the cores and at the Pymunk spaces a generation is split into
+    (a warning says so). A search whose initial population holds no physical impact stops
+    with an InputError naming the bounds that exclude them.
     """
     problem = ReconstructionProblem.from_scenario(scenario)
     settings = settings or settings_from_scenario(scenario)
+    if executor is None and workers > 1:
+        largest = max(settings.population, settings.refine_population or 0)
+        workers, why = usable_workers(workers, largest, settings.evaluation_spaces)
+        if why:
+            log.warning(why)
     start = time.perf_counter()
     with ExitStack() as stack:
         if executor is None and workers > 1:
             executor = stack.enter_context(WorkerPool(workers))
-        evaluate_many = chunked_evaluator(problem, executor, settings.evaluation_spaces)
+        spaces = settings.evaluation_spaces
+        evaluate_many = chunked_evaluator(problem, executor, spaces, progress=batch_progress)
 
         if resume is not None and resume["phase"] == "refine":
             ga = resume["ga"]
         else:
-            outcome = run_ga(
-                problem.space,
-                settings,
-                chunked_evaluator(
-                    problem, executor, settings.evaluation_spaces, settings.placement
-                ),
-                penalty_mm=PENALTY_MM,
-                feasible=problem.feasible_many,
-                progress=progress,
-                should_stop=should_stop,
-                resume=resume["ga"] if resume else None,
-                on_generation=(lambda snap: on_checkpoint({"phase": "ga", "ga": snap}))
-                if on_checkpoint
-                else None,
-            )
+            try:
+                outcome = run_ga(
+                    problem.space,
+                    settings,
+                    chunked_evaluator(
+                        problem, executor, spaces, settings.placement, progress=batch_progress
+                    ),
+                    penalty_mm=PENALTY_MM,
+                    feasible=problem.feasible_many,
+                    progress=progress,
+                    should_stop=should_stop,
+                    resume=resume["ga"] if resume else None,
+                    on_generation=(lambda snap: on_checkpoint({"phase": "ga", "ga": snap}))
+                    if on_checkpoint
+                    else None,
+                    batch_progress=batch_progress,
+                )
+            except NoPhysicalCandidate as exc:
+                why = explain_no_physical_impact(scenario, problem.space, seed=settings.seed)
+                raise InputError("search.bounds", f"{exc}: {why}", scenario.source) from None
             ga = {
                 "hall_of_fame": rows_of(outcome.hall_of_fame),
                 "logbook": [dict(entry) for entry in outcome.logbook],
@@ -185,45 +263,6 @@ def reconstruct(
         wall_time_s=time.perf_counter() - start,
         workers=workers if executor is not None else 1,
     )
-
-
-class WorkerError(RuntimeError):
-    """Worker processes kept dying: the run stops (its last checkpoint is kept)."""
-
-
-class WorkerPool:
-    """A process pool that is rebuilt when a worker dies, the lost candidates evaluated again
-    (evaluation is deterministic, so the result is the same)."""
-
-    ATTEMPTS = 3
-
-    def __init__(self, workers: int) -> None:
-        self.workers = workers
-        self.executor = self._new()
-
-    def _new(self) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(max_workers=self.workers, initializer=ignore_sigint)
-
-    def map(self, fn: Callable[[Any], Any], parts: list[Any]) -> list[Any]:
-        for _ in range(self.ATTEMPTS):
-            try:
-                return list(self.executor.map(fn, parts))
-            except BrokenProcessPool:
-                log.warning("a worker process died; evaluating its candidates again")
-                self.executor.shutdown(wait=False, cancel_futures=True)
-                self.executor = self._new()
-        raise WorkerError(f"worker processes died {self.ATTEMPTS} times in one generation")
-
-    def __enter__(self) -> WorkerPool:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.executor.shutdown(wait=True, cancel_futures=True)
-
-
-def ignore_sigint() -> None:
-    """Worker initialiser: Ctrl-C is the main process's to handle (it ends the generation)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _solution(problem: ReconstructionProblem, vector: list[float]) -> Solution:

@@ -95,6 +95,9 @@ def refine_cmaes(
         if strategy.sigma < 1e-9:
             stop_reason = "converged"
             break
+        if not math.isfinite(strategy.sigma) or strategy.sigma > 1e3:  # steps of 1000 ranges
+            stop_reason = "diverged"
+            break
         if should_stop is not None and should_stop():
             stop_reason = "interrupted"
             break

@@ -9,7 +9,7 @@ from typing import Any
 from pymrecon.forward import ForwardResult
 from pymrecon.scenario import ImpactModel, Scenario
 from pymrecon.search.ga import SearchSettings
-from pymrecon.search.genes import GeneSpace
+from pymrecon.search.genes import GeneSpace, genes_at_bounds, truth_outside_bounds, unit_of
 from pymrecon.search.problem import PENALTY_MM
 
 
@@ -44,6 +44,52 @@ class ReconstructionResult:
     wall_time_s: float
     workers: int
     feasibility_checks: int = 0  #: analytic impact checks of the GA's repair (not evaluations)
+
+    @property
+    def converged(self) -> bool:
+        """Whether the best solution is physical and at or below the stop threshold."""
+        return self.best.physical and self.best.fitness_mm <= self.settings.threshold_mm
+
+    @property
+    def genes_at_bounds(self) -> dict[str, str]:
+        """The best solution's genes that lie on a bound ("low" or "high")."""
+        return genes_at_bounds(self.space, list(self.best.vector))
+
+    def warnings(self) -> list[str]:
+        """Every warning that applies to this result, one sentence each."""
+        out = []
+        best = self.best
+        if "interrupted" in self.stop_reason:
+            out.append(
+                "the search was interrupted before it ended: this is a partial result; "
+                "resume the run to finish it"
+            )
+        if not best.physical:
+            out.append("no physical candidate was found: the best fitness is a penalty")
+        elif not self.converged:
+            out.append(
+                f"the search did not converge: the best fitness, {best.fitness_mm:.1f} mm, is "
+                f"above the stop threshold of {self.settings.threshold_mm:g} mm, so this "
+                "solution does not reproduce the evidence"
+            )
+        motion = best.forward.motion
+        if motion is not None and motion.time_limit_reached:
+            out.append(
+                "the best solution's vehicles were still moving at the time limit: its rest "
+                "positions are not final"
+            )
+        genes = {g.name: g for g in self.space.genes}
+        for name, side in self.genes_at_bounds.items():
+            gene, unit = genes[name], unit_of(name)
+            bound = gene.low if side == "low" else gene.high
+            out.append(
+                f"{name} = {best.values[name]:.4g} {unit} is on its {side} bound "
+                f"({bound:g} {unit}): the bounds, not the evidence, decided it; widen them".replace(
+                    "  ", " "
+                )
+            )
+        out += truth_outside_bounds(self.scenario, self.space)
+        return out
 
     def to_dict(self) -> dict[str, Any]:
         from pymrecon.io.results import result_to_dict
