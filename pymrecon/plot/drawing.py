@@ -3,22 +3,147 @@
 from __future__ import annotations
 
 import math
+import re
+import warnings
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
 
 import numpy as np
+from matplotlib.colors import to_hex, to_rgb
 from numpy.typing import NDArray
 
 from pymrecon.core.frames import local_to_global
-from pymrecon.scenario import RestEvidence
+from pymrecon.scenario import VEHICLE_KEYS, RestEvidence
 from pymrecon.vehicle import Vehicle
 
 Vec = NDArray[np.float64]
 
-#: Simulated vehicles (A blue, B red, as in the paper's figures) and their light twins
-#: for the measured rest positions.
+#: The default palette (A blue, B red, as in the paper's figures) and their light twins
+#: for the measured rest positions; the convergence figure uses them too.
 COLOURS = ("#1f5fbf", "#c0392b")
 LIGHT_COLOURS = ("#a9c8f0", "#f3b6ae")
 WHEEL_COLOUR = "#222222"
 WHEEL_SIZE_M = (0.62, 0.22)  # length, width of a drawn tyre
+
+#: Colour words a vehicle's name may hold, and the colour drawn for each: strong enough to
+#: see on the white background (pale ones get a dark edge, see :class:`VehicleColour`).
+NAMED_COLOURS = {
+    "red": "#c0392b",
+    "blue": "#1f5fbf",
+    "green": "#2e8b3a",
+    "yellow": "#f1c40f",
+    "orange": "#e67e22",
+    "purple": "#7d3c98",
+    "violet": "#7d3c98",
+    "pink": "#e377c2",
+    "brown": "#8b5a2b",
+    "black": "#1c1c1c",
+    "white": "#f7f7f7",
+    "grey": "#7f7f7f",
+    "gray": "#7f7f7f",
+    "silver": "#c0c0c0",
+    "gold": "#c9a227",
+    "beige": "#d9c9a3",
+    "maroon": "#800000",
+    "navy": "#1f2f6f",
+    "turquoise": "#17a2b8",
+    "cyan": "#17a2b8",
+}
+#: For vehicles whose name gives no colour, in this order (the first the other vehicle
+#: does not already have).
+PALETTE = ("#1f5fbf", "#c0392b", "#2e8b3a", "#e67e22", "#7d3c98")
+_COLOUR_WORD = re.compile(r"\b(" + "|".join(NAMED_COLOURS) + r")\b", re.IGNORECASE)
+
+
+def _mix(colour: str, other: str, weight: float) -> str:
+    """``colour`` moved ``weight`` (0 to 1) of the way towards ``other``."""
+    a, b = np.array(to_rgb(colour)), np.array(to_rgb(other))
+    return to_hex((1 - weight) * a + weight * b)
+
+
+def _luminance(colour: str) -> float:
+    r, g, b = to_rgb(colour)
+    return 0.2126 * r + 0.7152 * g + 0.0722 * b
+
+
+@dataclass(frozen=True)
+class VehicleColour:
+    """How one vehicle is drawn.
+
+    ``face`` fills its simulated outline; ``line`` draws what must stand out on white (its
+    paths, arrows, marker crosses, outline edges and labels: ``face`` itself unless that is
+    pale, then a darker shade); ``light`` and ``light_edge`` draw its measured rest.
+    """
+
+    face: str
+    line: str
+    light: str
+    light_edge: str
+
+    @classmethod
+    def of(cls, colour: str) -> VehicleColour:
+        face = to_hex(colour)
+        lum = _luminance(face)
+        light = _mix(face, "#ffffff", 0.6)
+        if lum > 0.6:  # pale: darker lines, and edges that show on white
+            line = _mix(face, "#000000", 0.5 if lum > 0.85 else 0.4)
+            return cls(face, line, light, _mix(line, "#ffffff", 0.4))
+        return cls(face, face, light, light)
+
+    def resembles(self, other: VehicleColour) -> bool:
+        """Too alike to tell apart at a glance: fills or lines closer than 0.2 in RGB."""
+
+        def distance(a: str, b: str) -> float:
+            return float(np.linalg.norm(np.subtract(to_rgb(a), to_rgb(b))))
+
+        return min(distance(self.face, other.face), distance(self.line, other.line)) < 0.2
+
+
+def colour_in_name(name: str) -> str | None:
+    """The first colour word of ``name`` (as a whole word, any case), lower case, or None."""
+    match = _COLOUR_WORD.search(name or "")
+    return match.group(1).lower() if match else None
+
+
+def vehicle_colours(vehicles: Sequence[Vehicle]) -> tuple[VehicleColour, ...]:
+    """The drawing colour of each vehicle: the colour its name says ("A (red saloon)" is
+    drawn red), else the default palette (A blue, B red). No two vehicles look alike: one
+    whose named colour resembles an earlier vehicle's gets the first palette colour unlike
+    all others instead."""
+    named = [colour_in_name(v.name) for v in vehicles]
+    chosen: list[VehicleColour | None] = []
+    for word in named:
+        colour = VehicleColour.of(NAMED_COLOURS[word]) if word else None
+        if colour is not None and any(c and c.resembles(colour) for c in chosen):
+            colour = None
+        chosen.append(colour)
+    for i, colour in enumerate(chosen):
+        if colour is None:
+            options = [VehicleColour.of(c) for c in (PALETTE[i % len(PALETTE)], *PALETTE)]
+            chosen[i] = next(o for o in options if not any(c and c.resembles(o) for c in chosen))
+    return tuple(c for c in chosen if c is not None)
+
+
+def vehicle_label(index: int, vehicle: Vehicle) -> str:
+    """The vehicle's name as shown in figures: "A" for a nameless A; its name if that starts
+    with the key ("A (red saloon)"); else "A: Name"."""
+    key = VEHICLE_KEYS[index]
+    name = vehicle.name.strip()
+    if not name or name == key:
+        return key
+    if re.match(rf"{re.escape(key)}\b", name):
+        return name
+    return f"{key}: {name}"
+
+
+@contextmanager
+def quiet_missing_glyphs() -> Iterator[None]:
+    """While inside, matplotlib does not warn of characters its font lacks (a CJK vehicle
+    name in DejaVu Sans): they are drawn as boxes and nothing is printed."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r"Glyph \d+ .*missing from font")
+        yield
 
 
 def body_polygon(vehicle: Vehicle, position: Vec, heading: float) -> Vec:
@@ -45,3 +170,15 @@ def pose_from_evidence(vehicle: Vehicle, evidence: RestEvidence) -> tuple[Vec, f
     heading = math.atan2(front[1] - rear[1], front[0] - rear[0])
     cm = front - vehicle.cm_to_front_m * np.array([math.cos(heading), math.sin(heading)])
     return cm, heading
+
+
+def scale_bar_length(span: float, low: float = 0.10, high: float = 0.25) -> float:
+    """A round length (1, 2 or 5 x 10^n) between ``low`` and ``high`` of ``span``: the
+    longest such. One always exists, since successive round lengths differ by at most
+    2.5 times and ``high / low`` is 2.5."""
+    if not (math.isfinite(span) and span > 0):
+        raise ValueError(f"span must be a positive number, got {span}")
+    top = high * span * (1 + 1e-9)
+    n = math.floor(math.log10(top))
+    candidates = [m * 10.0**k for k in (n - 1, n) for m in (1, 2, 5)]
+    return max(c for c in candidates if c <= top)

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from matplotlib.patches import Polygon
+from matplotlib.patches import FancyArrowPatch, Polygon
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
 from pymrecon.core.crush import energy_equivalent_speed_mps, principal_direction_of_force
@@ -21,10 +21,14 @@ from pymrecon.forward import ForwardResult
 from pymrecon.io.atomic import write_bytes_atomic
 from pymrecon.plot.drawing import (
     COLOURS,
-    LIGHT_COLOURS,
     WHEEL_COLOUR,
+    VehicleColour,
     body_polygon,
     pose_from_evidence,
+    quiet_missing_glyphs,
+    scale_bar_length,
+    vehicle_colours,
+    vehicle_label,
     wheel_polygons,
 )
 from pymrecon.scenario import VEHICLE_KEYS, RestEvidence, Scenario
@@ -38,7 +42,8 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 150) -> Path:
 
     FigureCanvasAgg(fig)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
+    with quiet_missing_glyphs():
+        fig.savefig(buf, format="png", dpi=dpi)
     write_bytes_atomic(path, buf.getvalue())
     return Path(path)
 
@@ -76,7 +81,8 @@ def convergence_figure(
     )
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
-    fig.tight_layout()
+    with quiet_missing_glyphs():
+        fig.tight_layout()
     return fig
 
 
@@ -122,8 +128,9 @@ def _add_vehicle(
     return patch
 
 
-#: Length of the delta-V arrows in the scene, m per km/h.
-DELTA_V_ARROW_M_PER_KMH = 0.1
+#: Length of the velocity arrows in the scene (pre-impact velocity and delta-V), m per km/h.
+VELOCITY_ARROW_M_PER_KMH = 0.1
+DELTA_V_ARROW_M_PER_KMH = VELOCITY_ARROW_M_PER_KMH
 
 
 def severity_lines(
@@ -149,7 +156,11 @@ def severity_lines(
 
 
 def _add_severity(
-    ax: Any, scenario: Scenario, crash: Crash, stiffness: Mapping[str, float] | None
+    ax: Any,
+    scenario: Scenario,
+    crash: Crash,
+    stiffness: Mapping[str, float] | None,
+    colours: Sequence[VehicleColour],
 ) -> None:
     """Delta-V arrows from each CM at impact, and the severity in a corner box."""
     for i, vc in enumerate(crash.vehicles()):
@@ -158,10 +169,11 @@ def _add_severity(
             "",
             xy=vc.position_m + dv,
             xytext=vc.position_m,
-            arrowprops={"arrowstyle": "-|>", "color": COLOURS[i], "lw": 2.0},
+            arrowprops={"arrowstyle": "-|>", "color": colours[i].line, "lw": 2.0},
             zorder=7,
         )
-        ax.plot([], [], color=COLOURS[i], lw=2.0, label=f"{VEHICLE_KEYS[i]} delta-V")
+        ax.update_datalim([vc.position_m + dv])
+        ax.plot([], [], color=colours[i].line, lw=2.0, label=f"{VEHICLE_KEYS[i]} delta-V")
     ax.text(
         0.99,
         0.01,
@@ -175,6 +187,64 @@ def _add_severity(
     )
 
 
+def _add_pre_impact_velocity(ax: Any, crash: Crash, colours: Sequence[VehicleColour]) -> None:
+    """Each vehicle's velocity just before the impact: a broad arrow from its CM (gid
+    ``pre_impact_velocity_A`` / ``_B``, VELOCITY_ARROW_M_PER_KMH long per km/h) with the
+    speed at its tip."""
+    for i, vc in enumerate(crash.vehicles()):
+        key = VEHICLE_KEYS[i]
+        velocity_kmh = mps_to_kmh(1.0) * np.asarray(vc.velocity_before_mps, dtype=float)
+        speed_kmh = float(np.hypot(*velocity_kmh))
+        tip = vc.position_m + VELOCITY_ARROW_M_PER_KMH * velocity_kmh
+        arrow = FancyArrowPatch(
+            posA=tuple(vc.position_m),
+            posB=tuple(tip),
+            arrowstyle="simple,head_length=0.9,head_width=0.9,tail_width=0.3",
+            mutation_scale=12,
+            shrinkA=0,
+            shrinkB=0,
+            facecolor=colours[i].light,
+            edgecolor=colours[i].line,
+            lw=1.0,
+            zorder=6.5,
+            label=f"{key} pre-impact velocity",
+        )
+        arrow.set_gid(f"pre_impact_velocity_{key}")
+        ax.add_patch(arrow)
+        ax.update_datalim([vc.position_m, tip])
+        direction = velocity_kmh / speed_kmh if speed_kmh > 0 else np.array([1.0, 0.0])
+        ax.annotate(
+            f"{speed_kmh:.1f} km/h",
+            xy=tuple(tip),
+            xytext=tuple(8.0 * direction),
+            textcoords="offset points",
+            ha="left" if direction[0] >= -0.3 else "right",
+            va="bottom" if direction[1] >= -0.3 else "top",
+            fontsize=8,
+            color=colours[i].line,
+            bbox={"boxstyle": "round,pad=0.15", "facecolor": "white", "alpha": 0.8, "lw": 0},
+            zorder=8,
+        )
+
+
+def _add_scale_bar(ax: Any) -> None:
+    """A round length (1-2-5 x 10^n m) of 10 to 25 % of the axes' final width, top right."""
+    ax.apply_aspect()
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    length = scale_bar_length(abs(x1 - x0))
+    bar = AnchoredSizeBar(
+        ax.transData,
+        length,
+        f"{length:g} m",
+        loc="upper right",
+        frameon=False,
+        size_vertical=0.006 * abs(y1 - y0),
+        pad=0.6,
+    )
+    bar.set_gid("scale_bar")
+    ax.add_artist(bar)
+
+
 def rest_overlay_figure(
     scenario: Scenario,
     forward: ForwardResult,
@@ -182,29 +252,44 @@ def rest_overlay_figure(
     title: str = "",
     stiffness: Mapping[str, float] | None = None,
 ) -> Figure:
-    """The scene: impact configuration with the delta-V of each vehicle, CM paths, measured
-    (light) and simulated rest outlines, and the severity of the impact (``stiffness``:
-    searched crush coefficients by gene name).
+    """The scene: impact configuration with each vehicle's velocity before and change of
+    velocity (delta-V) in the impact, CM paths, measured (light) and simulated rest
+    outlines, and the severity of the impact (``stiffness``: searched crush coefficients by
+    gene name). Each vehicle is drawn in the colour its name gives (see
+    :func:`~pymrecon.plot.drawing.vehicle_colours`).
 
     Simulated rest outlines carry the gid ``simulated_rest_A`` / ``simulated_rest_B``.
     """
+    with quiet_missing_glyphs():
+        return _rest_overlay_figure(scenario, forward, evidence, title, stiffness)
+
+
+def _rest_overlay_figure(
+    scenario: Scenario,
+    forward: ForwardResult,
+    evidence: tuple[RestEvidence, RestEvidence] | None,
+    title: str,
+    stiffness: Mapping[str, float] | None,
+) -> Figure:
     fig = Figure(figsize=(8.0, 6.5))
     ax = fig.add_subplot()
     evidence = evidence if evidence is not None else scenario.evidence
     crash = forward.crash
     place = crash.collision_place_m
+    colours = vehicle_colours(scenario.vehicles)
     for i, (key, vehicle, vc) in enumerate(
         zip(VEHICLE_KEYS, scenario.vehicles, crash.vehicles(), strict=True)
     ):
+        colour = colours[i]
         _add_vehicle(
             ax,
             body_polygon(vehicle, vc.position_m, vc.heading_rad),
             None,
             face="none",
-            edge=COLOURS[i],
+            edge=colour.line,
             alpha=0.9,
             ls="--",
-            label=f"{key} at impact",
+            label=f"{vehicle_label(i, vehicle)} at impact",
             zorder=3,
         )
         if evidence is not None:
@@ -213,14 +298,14 @@ def rest_overlay_figure(
                 ax,
                 body_polygon(vehicle, cm, heading),
                 wheel_polygons(vehicle, cm, heading),
-                face=LIGHT_COLOURS[i],
-                edge=LIGHT_COLOURS[i],
+                face=colour.light,
+                edge=colour.light_edge,
                 alpha=0.55,
                 label=f"{key} measured rest",
                 gid=f"measured_rest_{key}",
                 zorder=1,
             )
-            ax.plot(*np.array(evidence[i].points()).T, "x", color=COLOURS[i], ms=7, zorder=5)
+            ax.plot(*np.array(evidence[i].points()).T, "x", color=colour.line, ms=7, zorder=5)
         if forward.motion is not None:
             m = forward.motion
             path = m.trajectory.position_m[:, i]
@@ -228,7 +313,7 @@ def rest_overlay_figure(
                 path[:, 0],
                 path[:, 1],
                 "-",
-                color=COLOURS[i],
+                color=colour.line,
                 lw=1.2,
                 alpha=0.8,
                 zorder=4,
@@ -239,8 +324,8 @@ def rest_overlay_figure(
                 ax,
                 body_polygon(vehicle, pos, heading),
                 wheel_polygons(vehicle, pos, heading),
-                face=COLOURS[i],
-                edge=COLOURS[i],
+                face=colour.face,
+                edge=colour.line,
                 alpha=0.35,
                 label=f"{key} simulated rest",
                 gid=f"simulated_rest_{key}",
@@ -264,25 +349,28 @@ def rest_overlay_figure(
         arrowprops={"arrowstyle": "->", "color": "k", "lw": 1.2},
         zorder=6,
     )
+    _add_pre_impact_velocity(ax, crash, colours)
     if crash.feasible:
-        _add_severity(ax, scenario, crash, stiffness)
+        _add_severity(ax, scenario, crash, stiffness, colours)
     ax.set_aspect("equal", adjustable="datalim")
     ax.autoscale_view()
     ax.margins(0.08)
     ax.set_xlabel("X (m)")
     ax.set_ylabel("Y (m)")
     ax.grid(True, alpha=0.3)
-    ax.add_artist(
-        AnchoredSizeBar(
-            ax.transData, 5.0, "5 m", loc="upper right", frameon=False, size_vertical=0.08, pad=0.6
-        )
-    )
     ax.set_title(
         textwrap.fill(
             title or "Impact configuration and rest positions: measured (light) and simulated", 80
         ),
         fontsize=10,
     )
-    ax.legend(loc="upper left", fontsize=8, ncol=2)
+    ax.legend(
+        loc="upper left",
+        fontsize=8,
+        ncol=2,
+        title=f"velocity and delta-V arrows: 1 m per {1 / VELOCITY_ARROW_M_PER_KMH:g} km/h",
+        title_fontsize=8,
+    )
     fig.tight_layout()
+    _add_scale_bar(ax)
     return fig

@@ -55,11 +55,12 @@ def render_motion(
     speed: float = 1.0,
     size: tuple[int, int] = (1280, 720),
     dpi: int = 100,
-    gif: bool = False,
+    gif: bool | None = None,
     title: str = "",
     progress: Callable[[int, int], None] | None = None,
 ) -> int:
-    """Simulate and encode the post-impact motion; returns the number of frames."""
+    """Simulate and encode the post-impact motion; returns the number of frames. The
+    format follows the suffix of ``path`` (see :func:`~pymrecon.plot.video.render_video`)."""
     forward = forward_for_video(scenario, pre, impact, fps, speed)
     renderer = MotionRenderer(
         dataclasses.replace(scenario, impact=impact), forward, size=size, dpi=dpi, title=title

@@ -7,12 +7,18 @@ the imageio-ffmpeg package ships, so no system ffmpeg is needed.
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import math
 import os
+import re
+import subprocess
 import sys
 import tempfile
 from collections.abc import Callable
+from fractions import Fraction
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -22,18 +28,49 @@ from numpy.typing import NDArray
 
 from pymrecon.forward import ForwardResult
 from pymrecon.plot.drawing import (
-    COLOURS,
-    LIGHT_COLOURS,
     WHEEL_COLOUR,
     body_polygon,
     pose_from_evidence,
+    quiet_missing_glyphs,
+    vehicle_colours,
+    vehicle_label,
     wheel_polygons,
 )
 from pymrecon.scenario import VEHICLE_KEYS, RestEvidence, Scenario
+from pymrecon.units import mps_to_kmh
+
+#: The video formats render_video writes, by file name suffix.
+VIDEO_FORMATS = {".mp4": "H.264 MP4", ".gif": "animated GIF"}
+
+#: Margins around the axes in inches (tick labels and axis labels, the title), and the
+#: font size of the names and the legend in points.
+_MARGIN_IN = {"left": 0.8, "right": 0.25, "top": 0.45, "bottom": 0.6}
+_FONT_PT = 9
+
+
+def vehicle_summary(index: int, scenario: Scenario, forward: ForwardResult) -> str:
+    """The legend line of a vehicle, for example "A (red saloon): 70.0 km/h before impact,
+    at rest after 2.31 s" (the forward run's pre-impact speed and stop time; "still moving
+    at 30.00 s" if the time limit came first)."""
+    vc = forward.crash.vehicles()[index]
+    speed = mps_to_kmh(float(np.hypot(*vc.velocity_before_mps)))
+    text = f"{vehicle_label(index, scenario.vehicles[index])}: {speed:.1f} km/h before impact"
+    motion = forward.motion
+    if motion is None:
+        return text
+    stop = float(motion.stop_time_s[index])
+    if math.isfinite(stop):
+        return f"{text}, at rest after {stop:.2f} s"
+    return f"{text}, still moving at {motion.end_time_s:.2f} s"
 
 
 class MotionRenderer:
-    """Draws the motion of a forward result at any time ``t`` (s) into an RGBA array."""
+    """Draws the motion of a forward result at any time ``t`` (s) into an RGBA array.
+
+    Each vehicle is drawn in the colour its name gives (see
+    :func:`~pymrecon.plot.drawing.vehicle_colours`) with its name beside it; the legend
+    below the axes gives each one's pre-impact speed and time to rest.
+    """
 
     def __init__(
         self,
@@ -56,9 +93,10 @@ class MotionRenderer:
         self.times = tr.time_s
         self.positions = tr.position_m
         self.headings = tr.heading_rad
+        self.colours = vehicle_colours(self.vehicles)
         self.fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi)
         self.canvas = FigureCanvasAgg(self.fig)
-        ax = self.fig.add_axes((0.06, 0.08, 0.92, 0.86))
+        ax = self.fig.add_axes((0.0, 0.0, 1.0, 1.0))
         self.ax = ax
         evidence = evidence if evidence is not None else scenario.evidence
         # fixed limits: everything any frame will show, and the measured rest outlines
@@ -67,60 +105,64 @@ class MotionRenderer:
             for f in range(len(self.times))
             for i, v in enumerate(self.vehicles)
         ]
-        if evidence is not None:
-            for i, v in enumerate(self.vehicles):
+        handles = []
+        for i, v in enumerate(self.vehicles):
+            colour = self.colours[i]
+            if evidence is not None:
                 cm, heading = pose_from_evidence(v, evidence[i])
                 outline = body_polygon(v, cm, heading)
                 points.append(outline)
-                ax.add_patch(
-                    Polygon(
-                        outline,
-                        closed=True,
-                        facecolor=LIGHT_COLOURS[i],
-                        edgecolor=LIGHT_COLOURS[i],
-                        alpha=0.6,
-                        lw=1.5,
-                        zorder=1,
-                        label=f"{VEHICLE_KEYS[i]} measured rest",
-                    )
+                ghost = Polygon(
+                    outline,
+                    closed=True,
+                    facecolor=colour.light,
+                    edgecolor=colour.light_edge,
+                    alpha=0.6,
+                    lw=1.5,
+                    zorder=1,
+                    label=f"{VEHICLE_KEYS[i]} measured rest",
                 )
-        allp = np.concatenate(points)
-        lo, hi = allp.min(axis=0) - 1.5, allp.max(axis=0) + 1.5
-        # widen the shorter side so one metre is as many pixels across as up
-        box_aspect = (0.92 * width) / (0.86 * height)
-        centre, span = 0.5 * (lo + hi), hi - lo
-        span = np.maximum(span, [span[1] * box_aspect, span[0] / box_aspect])
-        lo, hi = centre - 0.5 * span, centre + 0.5 * span
-        ax.set_xlim(lo[0], hi[0])
-        ax.set_ylim(lo[1], hi[1])
-        ax.set_aspect("equal", adjustable="box")
-        ax.set_xlabel("X (m)")
-        ax.set_ylabel("Y (m)")
-        ax.grid(True, alpha=0.3)
-        ax.set_title(title or (scenario.name or "post-impact motion"))
+                ax.add_patch(ghost)
+                handles.append(ghost)
         self.bodies = []
         self.wheels = []
         self.paths = []
+        self.names = []
         for i, v in enumerate(self.vehicles):
+            colour = self.colours[i]
             body = Polygon(
                 body_polygon(v, self.positions[0, i], self.headings[0, i]),
                 closed=True,
-                facecolor=COLOURS[i],
+                facecolor=colour.face,
                 edgecolor="k",
                 lw=1.0,
                 zorder=3,
-                label=f"{VEHICLE_KEYS[i]} simulated",
+                label=vehicle_summary(i, scenario, forward),
             )
             ax.add_patch(body)
             self.bodies.append(body)
+            handles.insert(2 * i + 1 if evidence is not None else i, body)
             wheels = []
             for w in wheel_polygons(v, self.positions[0, i], self.headings[0, i]):
                 patch = Polygon(w, closed=True, facecolor=WHEEL_COLOUR, edgecolor="none", zorder=4)
                 ax.add_patch(patch)
                 wheels.append(patch)
             self.wheels.append(wheels)
-            (line,) = ax.plot([], [], "-", color=COLOURS[i], lw=1.0, alpha=0.7, zorder=2)
+            (line,) = ax.plot([], [], "-", color=colour.line, lw=1.0, alpha=0.7, zorder=2)
             self.paths.append(line)
+            name = ax.annotate(
+                vehicle_label(i, v),
+                xy=(0.0, 0.0),
+                xytext=(0.0, 4.0),
+                textcoords="offset points",
+                ha="center",
+                va="bottom",
+                fontsize=_FONT_PT,
+                color=colour.line,
+                bbox={"boxstyle": "round,pad=0.15", "facecolor": "white", "alpha": 0.7, "lw": 0},
+                zorder=6,
+            )
+            self.names.append(name)
         self.label = ax.text(
             0.01,
             0.98,
@@ -132,7 +174,43 @@ class MotionRenderer:
             family="monospace",
             zorder=6,
         )
-        ax.legend(loc="upper right", fontsize=9)
+        # the legend below the axes, so that it never hides a vehicle
+        legend = self.fig.legend(
+            handles=handles,
+            loc="lower center",
+            bbox_to_anchor=(0.5, 0.0),
+            ncol=len(self.vehicles),
+            fontsize=_FONT_PT,
+            frameon=False,
+        )
+        with quiet_missing_glyphs():
+            legend_px = legend.get_window_extent(self.canvas.get_renderer()).height
+        margin = {k: v * dpi for k, v in _MARGIN_IN.items()}
+        margin["bottom"] += legend_px
+        # on a small frame, the margins give way so that the axes keep half of it
+        shrink_x = min(1.0, 0.5 * width / (margin["left"] + margin["right"]))
+        shrink_y = min(1.0, 0.5 * height / (margin["bottom"] + margin["top"]))
+        box = (
+            margin["left"] * shrink_x / width,
+            margin["bottom"] * shrink_y / height,
+            1 - (margin["left"] + margin["right"]) * shrink_x / width,
+            1 - (margin["bottom"] + margin["top"]) * shrink_y / height,
+        )
+        ax.set_position(box)
+        allp = np.concatenate(points)
+        lo, hi = allp.min(axis=0) - 1.5, allp.max(axis=0) + 1.5
+        # widen the shorter side so one metre is as many pixels across as up
+        box_aspect = (box[2] * width) / (box[3] * height)
+        centre, span = 0.5 * (lo + hi), hi - lo
+        span = np.maximum(span, [span[1] * box_aspect, span[0] / box_aspect])
+        lo, hi = centre - 0.5 * span, centre + 0.5 * span
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_aspect("equal", adjustable="box")
+        ax.set_xlabel("X (m)")
+        ax.set_ylabel("Y (m)")
+        ax.grid(True, alpha=0.3)
+        ax.set_title(title or (scenario.name or "post-impact motion"))
 
     def pose(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """CM positions (N, 2) and headings (N,) at time t, interpolated between records."""
@@ -158,8 +236,11 @@ class MotionRenderer:
                 patch.set_xy(w)
             path = np.vstack([self.positions[upto, i], pos[i][None, :]])
             self.paths[i].set_data(path[:, 0], path[:, 1])
+            outline = self.bodies[i].get_xy()
+            self.names[i].xy = (float(pos[i][0]), float(outline[:, 1].max()))
         self.label.set_text(f"t = {t:5.2f} s")
-        self.canvas.draw()
+        with quiet_missing_glyphs():
+            self.canvas.draw()
         return np.asarray(self.canvas.buffer_rgba())
 
     def pixel(self, x: float, y: float) -> tuple[int, int]:
@@ -179,61 +260,108 @@ def frame_times(
     return np.concatenate([t, np.full(n_hold, end_time_s)])
 
 
+class VideoError(OSError):
+    """ffmpeg could not write the video (``filename``: the video asked for)."""
+
+
+def video_format(path: str | os.PathLike[str], gif: bool | None = None) -> str:
+    """The suffix (".mp4" or ".gif") of the format to write ``path`` in: its own suffix;
+    ``gif`` (if not None) must agree with it. ValueError names what is wrong."""
+    suffix = Path(path).suffix.lower()
+    accepted = " or ".join(f"{k} ({v})" for k, v in VIDEO_FORMATS.items())
+    if suffix not in VIDEO_FORMATS:
+        what = f"the extension {suffix!r} is" if suffix else "a name without extension is"
+        raise ValueError(f"{what} not a video format pymrecon writes: use {accepted}")
+    if gif is not None and gif != (suffix == ".gif"):
+        raise ValueError(
+            f"a GIF was asked for but the name ends in {suffix!r}"
+            if gif
+            else f"an MP4 was asked for but the name ends in {suffix!r}"
+        )
+    return suffix
+
+
+def _ffmpeg_command(size: tuple[int, int], fps: float, suffix: str, path: Path) -> list[str]:
+    import imageio_ffmpeg
+
+    rate = str(Fraction(fps).limit_denominator(1001))
+    cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-nostdin", "-loglevel", "error"]
+    cmd += ["-f", "rawvideo", "-pix_fmt", "rgba", "-s", f"{size[0]}x{size[1]}", "-r", rate]
+    cmd += ["-i", "-", "-an"]
+    if suffix == ".gif":
+        cmd += ["-filter_complex", "split[a][b];[a]palettegen[p];[b][p]paletteuse", "-f", "gif"]
+    else:
+        cmd += ["-vcodec", "libx264", "-pix_fmt", "yuv420p", "-crf", "10", "-f", "mp4"]
+    return [*cmd, str(path)]
+
+
+def _first_error(stream: IO[bytes]) -> str:
+    """ffmpeg's first error line (the cause; the later ones follow from it), without the
+    "[muxer @ 0x...]" prefix."""
+    stream.seek(0)
+    for line in stream.read().decode("utf-8", "replace").splitlines():
+        line = re.sub(r"^(\[[^\]]*\]\s*)+", "", line).strip()
+        if line:
+            return line
+    return "no message"
+
+
 def render_video(
     renderer: MotionRenderer,
     path: str | os.PathLike[str],
     fps: float = 30.0,
     speed: float = 1.0,
-    gif: bool = False,
+    gif: bool | None = None,
     hold_s: float = 1.0,
     progress: Callable[[int, int], None] | None = None,
 ) -> int:
-    """Encode the motion to ``path`` (MP4, H.264; or GIF); returns the number of frames.
+    """Encode the motion to ``path`` (".mp4": H.264; ".gif": animated GIF; ``gif``, if
+    given, must agree with the suffix); returns the number of frames.
 
-    Written to a temporary file beside ``path`` and renamed when complete.
+    Written to a temporary file beside ``path`` and renamed when ffmpeg has finished
+    without error and written something: on any failure (VideoError with ffmpeg's last
+    message) no file, partial or empty, is left, and an older ``path`` stays as it was.
     """
-    import imageio_ffmpeg
-
     if fps <= 0 or speed <= 0:
         raise ValueError("fps and speed must be positive")
+    suffix = video_format(path, gif)
     times = frame_times(renderer.motion.end_time_s, fps, speed, hold_s)
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(
-        prefix=f".{target.stem}.", suffix=target.suffix, dir=target.parent
-    )
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=suffix, dir=target.parent)
     os.close(fd)
     tmp = Path(tmp_name)
     try:
-        if gif:
-            writer = imageio_ffmpeg.write_frames(
-                str(tmp),
-                renderer.size,
-                pix_fmt_in="rgba",
-                pix_fmt_out="pal8",
-                fps=fps,
-                codec="gif",
-                macro_block_size=1,
-                output_params=["-filter_complex", "split[a][b];[a]palettegen[p];[b][p]paletteuse"],
+        with tempfile.TemporaryFile() as log:
+            proc = subprocess.Popen(
+                _ffmpeg_command(renderer.size, fps, suffix, tmp),
+                stdin=subprocess.PIPE,
+                stdout=subprocess.DEVNULL,
+                stderr=log,
+                start_new_session=True,  # Ctrl-C reaches us, and we stop ffmpeg
             )
-        else:
-            writer = imageio_ffmpeg.write_frames(
-                str(tmp),
-                renderer.size,
-                pix_fmt_in="rgba",
-                fps=fps,
-                codec="libx264",
-                quality=8,
-                macro_block_size=2,
-            )
-        writer.send(None)
-        try:
-            for k, t in enumerate(times):
-                writer.send(renderer.draw(float(t)).tobytes())
-                if progress is not None:
-                    progress(k + 1, len(times))
-        finally:
-            writer.close()
+            try:
+                assert proc.stdin is not None
+                with contextlib.suppress(BrokenPipeError):  # ffmpeg quit: its code says why
+                    for k, t in enumerate(times):
+                        proc.stdin.write(renderer.draw(float(t)).tobytes())
+                        if progress is not None:
+                            progress(k + 1, len(times))
+                with contextlib.suppress(BrokenPipeError):
+                    proc.stdin.close()
+                code = proc.wait()
+            except BaseException:
+                proc.kill()
+                proc.wait()
+                raise
+            if code != 0:
+                raise VideoError(
+                    errno.EIO, f"ffmpeg failed (exit code {code}): {_first_error(log)}", str(target)
+                )
+        if tmp.stat().st_size == 0:
+            raise VideoError(errno.EIO, "ffmpeg wrote an empty file", str(target))
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
         os.chmod(tmp, 0o644)
         os.replace(tmp, target)
     except BaseException:
@@ -242,17 +370,29 @@ def render_video(
     return len(times)
 
 
-def progress_bar(stream=sys.stderr) -> Callable[[int, int], None]:
-    """A one-line text progress bar."""
+def progress_bar(stream: IO[str] | None = None) -> Callable[[int, int], None]:
+    """Progress of a render on ``stream`` (default stderr): on a terminal one line
+    redrawn in place; elsewhere (a log file, a pipe) a plain line at each quarter."""
+    out = stream if stream is not None else sys.stderr
+    try:
+        tty = out.isatty()
+    except (AttributeError, ValueError):
+        tty = False
 
     def show(done: int, total: int) -> None:
+        if not tty:
+            quarter = (4 * done) // total
+            if quarter > (4 * (done - 1)) // total:
+                out.write(f"rendering: {done}/{total} frames ({100 * done // total} %)\n")
+                out.flush()
+            return
         if done != total and done % max(1, total // 50):
             return
         width = 30
         filled = int(width * done / total)
-        stream.write(f"\rrendering [{'#' * filled}{'.' * (width - filled)}] {done}/{total} frames")
+        out.write(f"\rrendering [{'#' * filled}{'.' * (width - filled)}] {done}/{total} frames")
         if done == total:
-            stream.write("\n")
-        stream.flush()
+            out.write("\n")
+        out.flush()
 
     return show
