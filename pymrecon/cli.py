@@ -8,10 +8,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import os
 import signal
 import sys
+import threading
+import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -19,16 +22,22 @@ from typing import Any
 
 from pymrecon import __version__
 from pymrecon.errors import InputError
+from pymrecon.io import jsontext
 
 EXIT_INPUT = 2
 
 
 def _format_simulation(data: dict[str, Any]) -> str:
+    from pymrecon.units import wrap_deg
+
+    def deg(angle: float, decimals: int = 1) -> str:  # printed within (-180, 180]
+        return f"{wrap_deg(round(wrap_deg(angle), decimals)) + 0.0:.{decimals}f}"
+
     imp = data["impact"]
     lines = [f"Scenario: {data['scenario']}"]
     lines.append(
         f"Impact at ({imp['collision_place_m'][0]:.2f}, {imp['collision_place_m'][1]:.2f}) m, "
-        f"normal {imp['normal_deg']:.1f} deg, e = {imp['restitution']:g}, "
+        f"normal {deg(imp['normal_deg'])} deg, e = {imp['restitution']:g}, "
         f"lambda = {imp['impulse_ratio']:g}: closing {imp['closing_speed_kmh']:.1f} km/h, "
         f"energy dissipated {imp['energy_dissipated_kj']:.1f} kJ"
     )
@@ -39,7 +48,7 @@ def _format_simulation(data: dict[str, Any]) -> str:
 
     row("name", lambda v: v["name"])
     row("pre-impact speed km/h", lambda v: f"{v['pre_impact']['speed_kmh']:.1f}")
-    row("pre-impact heading deg", lambda v: f"{v['pre_impact']['heading_deg']:.1f}")
+    row("pre-impact heading deg", lambda v: deg(v["pre_impact"]["heading_deg"]))
     row(
         "collided part",
         lambda v: (
@@ -48,18 +57,20 @@ def _format_simulation(data: dict[str, Any]) -> str:
         ),
     )
     row("post-impact speed km/h", lambda v: f"{v['post_impact']['speed_kmh']:.1f}")
-    row("post-impact direction deg", lambda v: f"{v['post_impact']['direction_deg']:.1f}")
+    row("post-impact direction deg", lambda v: deg(v["post_impact"]["direction_deg"]))
     row("post-impact yaw rate deg/s", lambda v: f"{v['post_impact']['yaw_rate_degps']:.1f}")
     row("delta-V km/h", lambda v: f"{v['delta_v_kmh']:.1f}")
-    row("delta-V direction deg", lambda v: f"{v['delta_v_direction_deg']:.1f}")
+    row("delta-V direction deg", lambda v: deg(v["delta_v_direction_deg"]))
     row(
         "PDOF deg (clock)",
-        lambda v: f"{v['pdof_deg']:.0f} ({v['pdof_clock']} o'clock)" if "pdof_deg" in v else "-",
+        lambda v: (
+            f"{deg(v['pdof_deg'], 0)} ({v['pdof_clock']} o'clock)" if "pdof_deg" in v else "-"
+        ),
     )
     if "motion" in data:
         row("rest x m", lambda v: f"{v['rest_pose']['x_m']:.3f}")
         row("rest y m", lambda v: f"{v['rest_pose']['y_m']:.3f}")
-        row("rest heading deg", lambda v: f"{v['rest_pose']['heading_deg']:.1f}")
+        row("rest heading deg", lambda v: deg(v["rest_pose"]["heading_deg"]))
         row(
             "rest front marker m",
             lambda v: "({:.3f}, {:.3f})".format(*v["rest_markers_m"]["front"]),
@@ -96,6 +107,14 @@ def _format_simulation(data: dict[str, Any]) -> str:
                 f"WARNING: time limit of {m['time_limit_s']:g} s reached before all "
                 "vehicles came to rest; the rest positions are not final."
             )
+    for key in ("set", "assumed"):
+        for name, note in data.get(key, {}).items():
+            why = (
+                f"given on the command line ({note['how']})"
+                if key == "set"
+                else f"{note['how']} (not given; --set {name}=V to choose)"
+            )
+            lines.append(f"{name} = {note['value']:.12g} {note['unit']}: {why}")
     if "crush" in data:
         c = data["crush"]
         per = ", ".join(
@@ -123,29 +142,70 @@ def _format_simulation(data: dict[str, Any]) -> str:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from pymrecon.forward import simulate
+    from pymrecon.forward import fill_crush_stiffness, simulate
     from pymrecon.io.atomic import write_bytes_atomic
-    from pymrecon.io.export import forward_to_dict, write_forward_outputs
-    from pymrecon.io.scenario_file import load_scenario, write_evidence
+    from pymrecon.io.export import (
+        check_finite_data,
+        dumps_strict,
+        forward_to_dict,
+        write_forward_outputs,
+    )
+    from pymrecon.io.scenario_file import (
+        evidence_is_measured,
+        evidence_source,
+        load_scenario,
+        write_evidence,
+    )
 
     scenario = load_scenario(args.scenario)
+    chosen: dict[str, float] = {}
+    for item in args.set or []:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not sep or not math.isfinite(value):
+            raise InputError("--set", f"{item!r}: give NAME=VALUE with a finite number")
+        if name in chosen:
+            raise InputError("--set", f"{name} is given twice")
+        chosen[name] = value
+    in_place = False
+    if args.write_evidence:
+        target = Path(args.write_evidence)
+        in_place = target.resolve() == Path(args.scenario).resolve()
+        if in_place and not args.force and evidence_is_measured(args.scenario):
+            source = evidence_source(args.scenario) or "no source given"
+            raise InputError(
+                "--write-evidence",
+                f"the file holds [evidence] that pymrecon did not simulate ({source!r}); "
+                "writing in place would overwrite it: give a FILE for a copy, or --force",
+                scenario.source,
+            )
     if args.dt is not None:
         try:
             settings = replace(scenario.simulation, dt_s=args.dt)
         except InputError as exc:
             raise InputError("--dt", exc.problem) from None
         scenario = replace(scenario, simulation=settings)
+    scenario, notes = fill_crush_stiffness(scenario, chosen)
     result = simulate(scenario)
     if not result.feasible:
         raise InputError(
             "pre_impact", f"the impact is not physical: {result.crash.reason}", scenario.source
         )
     data = forward_to_dict(scenario, result)
-    print(json.dumps(data, indent=2) if args.json else _format_simulation(data))
+    for key in ("set", "assumed"):
+        picked = {name: note for name, note in notes.items() if note["source"] == key}
+        if picked:
+            data[key] = picked
+    check_finite_data(data, scenario.source)
+    print(dumps_strict(data, scenario.source) if args.json else _format_simulation(data))
     if result.motion is not None and result.motion.time_limit_reached:
         print("pymrecon: warning: time limit reached before rest", file=sys.stderr)
     if args.out:
-        for path in write_forward_outputs(args.out, scenario, result):
+        for path in write_forward_outputs(args.out, scenario, result, data):
             if not args.json:
                 print(f"wrote {path}")
     if args.write_evidence:
@@ -156,13 +216,20 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                 "limit: their positions are not rest positions",
                 scenario.source,
             )
+        try:  # what is written must read back: the evidence checks of a scenario
+            replace(scenario, evidence=result.evidence())
+        except InputError as exc:
+            raise InputError(
+                "--write-evidence", f"the simulated rest positions are not valid evidence: {exc}"
+            ) from None
         target = Path(args.write_evidence)
-        if target != Path(args.scenario):
+        if not in_place:
             write_bytes_atomic(target, Path(args.scenario).read_bytes())
         write_evidence(
             target,
             result.evidence(),
             note=f" from [pre_impact], dt = {scenario.simulation.dt_s:g} s",
+            dt_s=scenario.simulation.dt_s if args.dt is not None else None,
         )
         if not args.json:
             print(f"wrote evidence to {target}")
@@ -170,39 +237,106 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 class _Progress:
-    """One line per generation on stderr: best, mean, evaluations, time and time left."""
+    """Progress on stderr. A line per generation, with the time left at most (from the
+    durations of the generations after the first, which also pays the start-up). The
+    refinement, and the evaluation of a generation that takes more than a few seconds, on
+    one updating line on a terminal; in a log (stderr not a terminal) a line at most every
+    :attr:`LOG_EVERY_S` seconds, and no carriage returns."""
 
-    def __init__(self, generations: int) -> None:
+    BATCH_AFTER_S = 3.0
+    LOG_EVERY_S = 15.0
+
+    def __init__(self, generations: int, stream: Any = None) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        try:
+            self.tty = bool(self.stream.isatty())
+        except (AttributeError, ValueError):
+            self.tty = False
         self.generations = generations
+        self.previous: tuple[int, float] | None = None  #: (gen, elapsed) of the last GA row
+        self.durations: list[float] = []
+        self.open = False  #: an updating line is on the terminal
+        self.pending = ""  #: the last refinement line, not yet shown (in a log)
+        self.shown_at = -math.inf
+        self.batch_start = 0.0
+        self.alive = True
+
+    def _write(self, text: str, final: bool = True) -> None:
+        if not self.alive:
+            return
+        try:
+            if self.tty:
+                self.stream.write(f"\r{text}\x1b[K" + ("\n" if final else ""))
+                self.open = not final
+            else:
+                self.stream.write(text + "\n")
+            self.stream.flush()
+        except (OSError, ValueError):  # stderr closed: the run goes on without progress
+            self.alive = False
 
     def __call__(self, entry: dict[str, Any]) -> None:
         gen, elapsed = entry["gen"], entry["elapsed_s"]
         if entry.get("phase") == "refine":
-            print(
+            text = (
                 f"refine {gen:>4}  best {entry['best']:>10.3f} mm  evals {entry['nevals']:>3}  "
-                f"{elapsed:6.1f} s",
-                file=sys.stderr,
-                flush=True,
+                f"{elapsed:6.1f} s"
             )
+            now = time.monotonic()
+            if self.tty:
+                self._write(text, final=False)
+            elif now - self.shown_at >= self.LOG_EVERY_S:
+                self._write(text)
+                self.shown_at, self.pending = now, ""
+            else:
+                self.pending = text
             return
-        left = elapsed / gen * (self.generations - gen) if gen else float("nan")
-        left_text = f", about {left:.0f} s left at most" if gen and gen < self.generations else ""
-        print(
+        if self.previous is not None and gen == self.previous[0] + 1:
+            self.durations.append(elapsed - self.previous[1])
+        self.previous = (gen, elapsed)
+        left_text = ""
+        if self.durations and gen < self.generations:
+            recent = self.durations[-3:]
+            left = sum(recent) / len(recent) * (self.generations - gen)
+            left_text = f", GA at most about {left:.0f} s left" if left >= 1 else ""
+        self._write(
             f"gen {gen:>3}/{self.generations}  best {entry['best']:>10.1f} mm  "
             f"mean {entry['mean']:>10.1f} mm  not physical {entry['infeasible']:>3}  "
-            f"{elapsed:6.1f} s{left_text}",
-            file=sys.stderr,
-            flush=True,
+            f"{elapsed:6.1f} s{left_text}"
         )
 
+    def batch(self, done: int, total: int, what: str = "evaluating") -> None:
+        """Within a batch: ``done`` of its ``total`` candidates evaluated (or checked)."""
+        now = time.monotonic()
+        if done == 0:
+            self.batch_start = now
+            return
+        waited = now - self.batch_start
+        if done >= total or waited < self.BATCH_AFTER_S:
+            return
+        share = 100 * done // total
+        text = f"  {what}: {done} of {total} candidates ({share} %), {waited:.0f} s"
+        if self.tty:
+            self._write(text, final=False)
+        elif now - self.shown_at >= self.LOG_EVERY_S:
+            self._write(text)
+            self.shown_at = now
 
-def _prepare_out_dir(path: Path, force: bool) -> None:
-    if path.exists() and not path.is_dir():
-        raise InputError("--out", f"{path} exists and is not a directory")
-    if path.is_dir() and any(path.iterdir()) and not force:
-        raise InputError(
-            "--out", f"{path} is not empty: choose a new directory, or --force to overwrite"
-        )
+    def end_line(self) -> None:
+        """End the updating line (before another message is printed)."""
+        if self.open:
+            try:
+                self.stream.write("\n")
+                self.stream.flush()
+            except (OSError, ValueError):
+                self.alive = False
+            self.open = False
+
+    def close(self) -> None:
+        """Finish the updating line, or show the last refinement line held back."""
+        self.end_line()
+        if self.pending:
+            self._write(self.pending)
+            self.pending = ""
 
 
 def _format_reconstruction(data: dict[str, Any]) -> str:
@@ -212,59 +346,131 @@ def _format_reconstruction(data: dict[str, Any]) -> str:
         f"generations, {run['evaluations']} evaluations, stopped by {run['stop_reason']}, "
         f"{data['execution']['wall_time_s']:.1f} s on {data['execution']['workers']} worker(s)",
     ]
-    if "warning" in data:
-        lines.append(f"WARNING: {data['warning']}")
+    lines += [f"WARNING: {text}" for text in data.get("warnings", ())]
     lines.append(_format_simulation(data["solution"]))
     error = data.get("truth_error")
     if error:
         parts = []
-        for key in ("A", "B"):
-            for quantity, value in error.get(key, {}).items():
-                parts.append(f"{key}.{quantity} {value:+.3g}")
-        for quantity, value in error.items():
-            if quantity not in ("A", "B"):
-                parts.append(f"{quantity} {value:+.3g}")
+        for key, value in error.items():
+            if isinstance(value, dict):
+                parts += [f"{key}.{quantity} {v:+.3g}" for quantity, v in value.items()]
+            else:
+                parts.append(f"{key} {value:+.3g}")
         lines.append("Error against the known truth: " + ", ".join(parts))
     return "\n".join(lines)
 
 
-@contextmanager
-def _sigint_ends_generation() -> Iterator[dict[str, bool]]:
-    """While inside: the first Ctrl-C asks the run to stop after the current generation
-    (``stop["asked"]``), a second one aborts at once."""
-    stop = {"asked": False}
+#: The progress display of the run under way (at most one), so that any other message
+#: first ends its updating line.
+_ACTIVE_PROGRESS: list[_Progress] = []
 
-    def on_sigint(signum: int, frame: object) -> None:
-        if stop["asked"]:
-            raise KeyboardInterrupt
-        stop["asked"] = True
+
+def _end_progress_line() -> None:
+    for progress in _ACTIVE_PROGRESS:
+        progress.end_line()
+
+
+class Aborted(KeyboardInterrupt):
+    """A second Ctrl-C or SIGTERM: stop now (``signum`` says which)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+#: Signals that end a run after its current generation (the first time) or at once.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class _EndsProgressLine(logging.Filter):
+    """A log message first ends the progress display's updating line."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        _end_progress_line()
+        return True
+
+
+def _signal_name(signum: int) -> str:
+    return "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
+
+
+@contextmanager
+def _signals_end_generation() -> Iterator[dict[str, int | None]]:
+    """While inside: the first Ctrl-C or SIGTERM (what ``kill``, ``timeout`` and schedulers
+    send) asks the run to stop after the current generation (``stop["signal"]``); a second
+    one aborts at once (:class:`Aborted`)."""
+    stop: dict[str, int | None] = {"signal": None}
+
+    def on_signal(signum: int, frame: object) -> None:
+        if stop["signal"] is not None:
+            raise Aborted(signum)
+        stop["signal"] = signum
+        _end_progress_line()
         print(
-            "pymrecon: stopping after this generation (Ctrl-C again to abort now)",
+            f"pymrecon: {_signal_name(signum)}: stopping after this generation, with a "
+            "checkpoint (Ctrl-C again to abort now)",
             file=sys.stderr,
             flush=True,
         )
 
-    previous = signal.signal(signal.SIGINT, on_sigint)
+    previous = {s: signal.signal(s, on_signal) for s in STOP_SIGNALS}
     try:
         yield stop
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+@contextmanager
+def _say_if_slow(text: str, after_s: float = 1.0, quiet: bool = False) -> Iterator[None]:
+    """Print ``text`` on stderr if the block is still running after ``after_s``."""
+    timer = threading.Timer(after_s, lambda: print(f"pymrecon: {text}", file=sys.stderr))
+    timer.daemon = True
+    if not quiet:
+        timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()
+
+
+def _resume_command(args: argparse.Namespace) -> str:
+    return f"pymrecon reconstruct {args.scenario} --out {args.out} --resume (and the same options)"
 
 
 def _cmd_reconstruct(args: argparse.Namespace) -> int:
-
-    from pymrecon.io.checkpoint import (
-        CHECKPOINT_NAME,
-        fingerprint,
-        read_checkpoint,
-        write_checkpoint,
-    )
+    from pymrecon.io.rundir import RunDirectory
     from pymrecon.io.scenario_file import load_scenario
-    from pymrecon.search.reconstruct import reconstruct, settings_from_scenario
+    from pymrecon.search.resources import (
+        USABLE_FRACTION,
+        available_memory_bytes,
+        estimate_memory_bytes,
+        gib,
+    )
+    from pymrecon.search.workers import usable_workers
 
+    if args.no_refine and args.refine_evaluations is not None:
+        raise InputError("--refine-evaluations", "contradicts --no-refine: give one or the other")
+    if args.force and args.resume:
+        raise InputError("--force", "contradicts --resume: --force starts anew, --resume continues")
+    if args.workers < 1:
+        raise InputError("--workers", f"must be at least 1, got {args.workers}")
     out = Path(args.out)
-    _prepare_out_dir(out, args.force or args.resume)
     scenario = load_scenario(args.scenario)
+    with _say_if_slow(
+        "loading the simulation kernel (the first run after an install compiles it: a few seconds)",
+        quiet=args.quiet,
+    ):
+        from pymrecon.io.checkpoint import (
+            CHECKPOINT_NAME,
+            fingerprint,
+            read_checkpoint,
+            write_checkpoint,
+        )
+        from pymrecon.search.genes import truth_outside_bounds
+        from pymrecon.search.problem import ReconstructionProblem
+        from pymrecon.search.reconstruct import reconstruct, settings_from_scenario
+
     settings = settings_from_scenario(
         scenario,
         seed=args.seed,
@@ -276,39 +482,133 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
         refine_evaluations=0 if args.no_refine else args.refine_evaluations,
         placement=False if args.no_placement else None,
     )
-    if args.workers < 1:
-        raise InputError("--workers", f"must be at least 1, got {args.workers}")
-    from pymrecon.search.genes import GeneSpace, truth_outside_bounds
+    problem = ReconstructionProblem.from_scenario(scenario)  # the gene space and evidence
+    largest = max(settings.population, settings.refine_population)
+    workers, why = usable_workers(args.workers, largest, settings.evaluation_spaces)
+    if why:
+        print(f"pymrecon: note: {why}", file=sys.stderr)
+    need = estimate_memory_bytes(
+        len(problem.space),
+        settings.population,
+        settings.generations,
+        settings.refine_evaluations,
+        settings.evaluation_spaces,
+        workers,
+    )
+    have = available_memory_bytes()
+    if have is not None and need > USABLE_FRACTION * have:
+        given = [
+            o for o, v in (("population", args.population), ("generations", args.generations)) if v
+        ]
+        in_file = scenario.search.settings if scenario.search else {}
 
-    for line in truth_outside_bounds(scenario, GeneSpace.from_scenario(scenario)):
-        print(f"pymrecon: warning: {line}", file=sys.stderr)
-    key = fingerprint(scenario, settings)
-    checkpoint_path = out / CHECKPOINT_NAME
-    resume = read_checkpoint(checkpoint_path, key) if args.resume else None
-    out.mkdir(parents=True, exist_ok=True)
+        def origin(name: str) -> str:
+            if getattr(args, name) is not None:
+                return f"--{name}"
+            return f"search.{name} in {scenario.source}" if name in in_file else "the default"
 
-    with _sigint_ends_generation() as stop:
-        result = reconstruct(
-            scenario,
-            settings,
-            workers=args.workers,
-            progress=None if args.quiet else _Progress(settings.generations),
-            on_checkpoint=lambda state: write_checkpoint(checkpoint_path, key, state),
-            resume=resume,
-            should_stop=lambda: stop["asked"],
+        raise InputError(
+            f"--{given[0]}" if given else "search.population",
+            f"a run of {settings.population} candidates ({origin('population')}) for up to "
+            f"{settings.generations} generations ({origin('generations')}) needs about "
+            f"{gib(need)} of memory, and {gib(have)} is available: lower the population or "
+            "the generations",
+            None if given else scenario.source,
         )
-    paths = result.write(out, figures=not args.no_figures)
+    if need > 2 << 30:
+        print(f"pymrecon: note: this run needs about {gib(need)} of memory", file=sys.stderr)
+    for line in truth_outside_bounds(scenario, problem.space):
+        print(f"pymrecon: warning: {line}", file=sys.stderr)
+
+    with RunDirectory(out, force=args.force, resume=args.resume, keep=[args.scenario]) as folder:
+        key = fingerprint(scenario, settings)
+        checkpoint_path = out / CHECKPOINT_NAME
+        resume = read_checkpoint(checkpoint_path, key) if args.resume else None
+        if resume is not None and not args.quiet:
+            where = (
+                f"generation {resume['ga']['gen']}"
+                if resume["phase"] == "ga"
+                else f"refinement iteration {resume['refine']['gen']}"
+            )
+            print(f"pymrecon: resuming at {where} from {checkpoint_path}", file=sys.stderr)
+        cleared = [False]
+
+        def clear_once() -> None:
+            """The earlier outputs go once this run is sure to write its own (its first
+            checkpoint): a run refused at its start leaves them as they were."""
+            if not cleared[0]:
+                folder.clear_outputs(keep_checkpoint=resume is not None)
+                cleared[0] = True
+
+        def checkpoint(state: dict[str, Any]) -> None:
+            clear_once()
+            write_checkpoint(checkpoint_path, key, state)
+
+        progress = None if args.quiet else _Progress(settings.generations)
+        _ACTIVE_PROGRESS[:] = [progress] if progress else []
+        with _signals_end_generation() as stop:
+            try:
+                result = reconstruct(
+                    scenario,
+                    settings,
+                    workers=workers,
+                    progress=progress,
+                    on_checkpoint=checkpoint,
+                    resume=resume,
+                    should_stop=lambda: stop["signal"] is not None,
+                    batch_progress=progress.batch if progress else None,
+                )
+            except KeyboardInterrupt:
+                _end_progress_line()
+                if checkpoint_path.is_file():
+                    print(
+                        f"pymrecon: aborted; the checkpoint of the last finished generation "
+                        f"is in {out}. Resume with: {_resume_command(args)}",
+                        file=sys.stderr,
+                    )
+                raise
+            except OSError as exc:  # a disk that filled up, a folder removed under the run
+                _end_progress_line()
+                kept = (
+                    f"; the checkpoint of the last finished generation is in {out}, resume "
+                    f"with: {_resume_command(args)}"
+                    if checkpoint_path.is_file()
+                    else ""
+                )
+                name = f"{exc.filename}: " if exc.filename else ""
+                print(f"pymrecon: error: {name}{exc.strerror or exc}{kept}", file=sys.stderr)
+                return 1
+            finally:
+                if progress is not None:
+                    progress.close()
+                _ACTIVE_PROGRESS[:] = []
+            # a first signal from here on lets the results be written in full
+            if not args.quiet:
+                print(f"pymrecon: writing the results to {out}", file=sys.stderr)
+            clear_once()
+            paths = result.write(out, figures=not args.no_figures)
     data = result.to_dict()
-    print(json.dumps(data, indent=2) if args.json else _format_reconstruction(data))
-    if not args.json:
+    if args.json:
+        print(jsontext.dumps(data, indent=2))
+        for text in data["warnings"]:
+            print(f"pymrecon: warning: {text}", file=sys.stderr)
+    else:
+        print(_format_reconstruction(data))
         print("wrote " + ", ".join(str(p) for p in paths))
-    if "interrupted" in result.stop_reason:
+    if "interrupted" not in result.stop_reason and stop["signal"] is not None:
         print(
-            f"pymrecon: interrupted; partial results in {out}. Resume with: pymrecon "
-            f"reconstruct {args.scenario} --out {out} --resume (and the same options)",
+            f"pymrecon: {_signal_name(stop['signal'])} came as the results were written: "
+            "they are complete",
             file=sys.stderr,
         )
-        return 130
+    if "interrupted" in result.stop_reason:
+        signum = stop["signal"] or signal.SIGINT
+        print(
+            f"pymrecon: stopped by {_signal_name(signum)}; partial results in {out}. "
+            f"Resume with: {_resume_command(args)}",
+            file=sys.stderr,
+        )
+        return 128 + int(signum)
     return 0
 
 
@@ -320,6 +620,58 @@ def _parse_size(text: str) -> tuple[int, int]:
     if w < 16 or h < 16 or w % 2 or h % 2:
         raise InputError("--size", f"width and height must be even and at least 16, got {text!r}")
     return w, h
+
+
+def _render_target(out: str | None, default: Path, gif: bool) -> Path:
+    """The video file ``render`` writes: --out (its extension gives the format), else
+    ``default`` with .gif for --gif; its folder must exist and be writable."""
+    from pymrecon.plot.video import video_format
+
+    if out is None:
+        target = default.with_suffix(".gif" if gif else ".mp4")
+    else:
+        target = Path(out)
+        if target.is_dir():
+            raise InputError(
+                "--out", f"{target} is a directory: give a file name ending in .mp4 or .gif"
+            )
+        try:
+            suffix = video_format(target)
+        except ValueError as exc:
+            raise InputError("--out", f"{target}: {exc}") from None
+        if gif and suffix != ".gif":
+            raise InputError(
+                "--gif",
+                f"contradicts --out {target} (an {suffix} name): drop --gif, or name the file .gif",
+            )
+    folder = target.parent
+    if not folder.is_dir():
+        raise InputError("--out", f"{target}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise InputError("--out", f"{target}: the folder {folder} is not writable")
+    return target
+
+
+def _check_scenario_copy(result: dict[str, Any], result_path: Path, copy: Path) -> None:
+    """Refuse a run directory whose scenario.toml is no longer the one the run read
+    (result.json's scenario_sha256); warn if an older run recorded no hash."""
+    import hashlib
+
+    recorded = result.get("scenario_sha256")
+    if recorded is None:
+        print(
+            f"pymrecon: warning: {result_path} has no scenario_sha256 (an older run): "
+            f"cannot check that {copy} is unchanged since the run",
+            file=sys.stderr,
+        )
+        return
+    if hashlib.sha256(copy.read_bytes()).hexdigest() != recorded:
+        raise InputError(
+            "",
+            "was edited after the run (its hash no longer matches result.json): "
+            "re-run the reconstruction, or restore the file",
+            str(copy),
+        )
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
@@ -336,25 +688,35 @@ def _cmd_render(args: argparse.Namespace) -> int:
             raise InputError(name, f"must be a finite number > 0, got {value}")
     if not 10 <= args.dpi <= 1000:
         raise InputError("--dpi", f"must be between 10 and 1000, got {args.dpi}")
-    suffix = ".gif" if args.gif else ".mp4"
     if source.is_dir():
         result_path = source / "result.json"
-        if not result_path.is_file() or not (source / SCENARIO_COPY).is_file():
+        copy = source / SCENARIO_COPY
+        if not result_path.is_file() or not copy.is_file():
             raise InputError(
                 "",
                 f"not a finished reconstruction (needs result.json and {SCENARIO_COPY})",
                 str(source),
             )
-        scenario = load_scenario(source / SCENARIO_COPY)
+        out = _render_target(args.out, source / "animation", args.gif)
         try:
-            genes = json.loads(result_path.read_text(encoding="utf-8"))["genes"]
+            result = json.loads(result_path.read_text(encoding="utf-8"))
+            if not isinstance(result, dict):
+                raise TypeError("not a JSON object")
+        except (json.JSONDecodeError, UnicodeDecodeError, TypeError) as exc:
+            raise InputError("", f"unreadable result: {exc}", str(result_path)) from None
+        _check_scenario_copy(result, result_path, copy)
+        scenario = load_scenario(copy)
+        try:
+            genes = result["genes"]
             space = GeneSpace.from_scenario(scenario)
             vector = [float(genes[name]["value"]) for name in space.names]
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError) as exc:
             raise InputError("genes", f"unreadable result: {exc}", str(result_path)) from None
         pre, impact = space.decode(vector)
-        out = Path(args.out) if args.out else source / f"animation{suffix}"
         title = f"{scenario.name or source.name}: reconstruction"
+        state_field, state_source = "genes", str(result_path)
+        for text in result.get("warnings") or ():  # what the run said of this solution
+            print(f"pymrecon: warning: {result_path}: {text}", file=sys.stderr)
     else:
         scenario = load_scenario(source)
         if scenario.pre_impact is None:
@@ -362,15 +724,14 @@ def _cmd_render(args: argparse.Namespace) -> int:
                 "pre_impact", "the scenario has no pre-impact state to render", scenario.source
             )
         pre, impact = scenario.pre_impact, scenario.impact
-        out = Path(args.out) if args.out else Path(f"{source.stem}{suffix}")
+        out = _render_target(args.out, Path(source.stem), args.gif)
         title = f"{scenario.name or source.stem}: from [pre_impact]"
+        state_field, state_source = "pre_impact", scenario.source
     from pymrecon.crash import collide
 
     crash = collide(scenario.vehicles, pre, impact)
     if not crash.feasible:
-        raise InputError(
-            "pre_impact", f"the impact is not physical: {crash.reason}", scenario.source
-        )
+        raise InputError(state_field, f"the impact is not physical: {crash.reason}", state_source)
     frames = render_motion(
         scenario,
         pre,
@@ -380,15 +741,22 @@ def _cmd_render(args: argparse.Namespace) -> int:
         speed=args.speed,
         size=size,
         dpi=args.dpi,
-        gif=args.gif,
         title=title,
         progress=None if args.quiet else progress_bar(),
     )
+    if not (out.is_file() and out.stat().st_size > 0):  # render_motion ensures it; say only
+        raise OSError(f"{out}: the video was not written")  # what is true
     print(
         f"wrote {out} ({frames} frames, {size[0]}x{size[1]}, {args.fps:g} fps, "
         f"{args.speed:g}x real time)"
     )
     return 0
+
+
+def _default_workers() -> int:
+    from pymrecon.search.workers import available_cores
+
+    return available_cores()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -416,7 +784,20 @@ def build_parser() -> argparse.ArgumentParser:
         const="",
         metavar="FILE",
         help="write the simulated rest positions as [evidence] into the scenario "
-        "(or into a copy at FILE)",
+        "(or into a copy at FILE); refused in place over measured evidence without --force",
+    )
+    sim.add_argument(
+        "--force",
+        action="store_true",
+        help="let --write-evidence overwrite measured [evidence] in the scenario itself",
+    )
+    sim.add_argument(
+        "--set",
+        action="append",
+        metavar="NAME=VALUE",
+        help="a value the scenario leaves to the search, for this run (repeatable), "
+        "e.g. B.stiffness_b_npm2=800000; without it such a value is the middle of its "
+        "search bounds, and the output says so",
     )
     sim.set_defaults(func=_cmd_simulate)
 
@@ -452,13 +833,17 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument(
         "--workers",
         type=int,
-        default=os.cpu_count() or 1,
-        help="processes evaluating candidates (default: the number of cores); "
-        "the result does not depend on it",
+        default=_default_workers(),
+        help="processes evaluating candidates (default: the number of cores; at most the "
+        "cores and the Pymunk spaces per generation); the result does not depend on it",
     )
     rec.add_argument("--json", action="store_true", help="print result.json instead of a summary")
     rec.add_argument("--quiet", action="store_true", help="no progress lines")
-    rec.add_argument("--force", action="store_true", help="write into a non-empty DIR")
+    rec.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an earlier run's outputs in DIR (they are removed first)",
+    )
     rec.add_argument(
         "--resume",
         action="store_true",
@@ -473,11 +858,16 @@ def build_parser() -> argparse.ArgumentParser:
         "render",
         help="render the post-impact motion to MP4 (or GIF)",
         description="Render a finished reconstruction (DIR) or a scenario's [pre_impact] "
-        "state: vehicle outlines with wheels, the measured rest positions ghosted, a time label.",
+        "state: vehicle outlines with wheels and names, the measured rest positions ghosted, "
+        "a time label, and each vehicle's pre-impact speed and time to rest. A DIR whose "
+        "scenario.toml was edited after the run is refused.",
     )
     ren.add_argument("path", help="a reconstruction directory or a scenario file")
     ren.add_argument(
-        "--out", metavar="FILE", help="default: DIR/animation.mp4 or SCENARIO-NAME.mp4"
+        "--out",
+        metavar="FILE",
+        help="FILE.mp4 (H.264) or FILE.gif (animated GIF); the extension sets the format "
+        "(default: DIR/animation.mp4 or SCENARIO-NAME.mp4, in the current folder)",
     )
     ren.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
     ren.add_argument("--speed", type=float, default=1.0, help="real-time factor (default 1)")
@@ -485,40 +875,98 @@ def build_parser() -> argparse.ArgumentParser:
     ren.add_argument(
         "--dpi", type=int, default=100, help="dots per inch of the drawing (text size)"
     )
-    ren.add_argument("--gif", action="store_true", help="write an animated GIF instead of MP4")
+    ren.add_argument(
+        "--gif",
+        action="store_true",
+        help="without --out: write the default name as .gif (with --out, optional: the "
+        "extension decides)",
+    )
     ren.add_argument("--quiet", action="store_true", help="no progress bar")
     ren.set_defaults(func=_cmd_render)
     return parser
 
 
+class _QuietWhenClosed:
+    """A text stream that goes quiet once its reader has gone (``| head`` closed the pipe):
+    what is left to print is dropped, and the run goes on to write its files."""
+
+    def __init__(self, stream: Any) -> None:
+        self._stream = stream
+        self.gone = False
+
+    def write(self, text: str) -> int:
+        if not self.gone:
+            try:
+                return int(self._stream.write(text))
+            except BrokenPipeError:
+                self._drop()
+        return len(text)
+
+    def flush(self) -> None:
+        if not self.gone:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._drop()
+
+    def _drop(self) -> None:
+        """Point the stream's file at /dev/null, so not even the flush at exit fails."""
+        self.gone = True
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, self._stream.fileno())
+            os.close(devnull)
+        except (OSError, ValueError, AttributeError):
+            pass
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    streams = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = _QuietWhenClosed(sys.stdout), _QuietWhenClosed(sys.stderr)
+    try:
+        return _main(argv)
+    finally:
+        sys.stdout.flush()
+        sys.stdout, sys.stderr = streams
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "write_evidence", None) == "":
         args.write_evidence = args.scenario
-    import logging
-
-    from pymrecon.search.reconstruct import WorkerError
+    from pymrecon.search.workers import WorkerError
 
     logging.basicConfig(format="pymrecon: %(message)s", level=logging.WARNING)
+    for handler in logging.getLogger().handlers:
+        if not any(isinstance(f, _EndsProgressLine) for f in handler.filters):
+            handler.addFilter(_EndsProgressLine())
     try:
         return int(args.func(args))
     except InputError as exc:
+        _end_progress_line()
         print(f"pymrecon: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
     except WorkerError as exc:  # the checkpoint of the last generation is kept
+        _end_progress_line()
         print(
             f"pymrecon: error: {exc}; the last checkpoint is in {args.out}, continue with --resume",
             file=sys.stderr,
         )
         return 1
     except OSError as exc:
+        _end_progress_line()
         name = f"{exc.filename}: " if exc.filename else ""
         print(f"pymrecon: error: {name}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_INPUT
-    except KeyboardInterrupt:
-        print("pymrecon: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        _end_progress_line()
+        signum = getattr(exc, "signum", signal.SIGINT)
+        print(f"pymrecon: aborted ({_signal_name(signum)})", file=sys.stderr)
+        return 128 + int(signum)
 
 
 if __name__ == "__main__":

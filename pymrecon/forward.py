@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -11,6 +13,9 @@ from pymrecon.core.frames import local_to_global
 from pymrecon.crash import Crash, collide
 from pymrecon.errors import InputError
 from pymrecon.scenario import (
+    GENE_LIMITS,
+    STIFFNESS_GENES,
+    VEHICLE_KEYS,
     ImpactModel,
     PreImpact,
     RestEvidence,
@@ -120,3 +125,72 @@ def simulate(scenario: Scenario, pre_impact: PreImpact | None = None) -> Forward
             "pre_impact", "the scenario has no pre-impact state to simulate", scenario.source
         )
     return run_forward(scenario.vehicles, pre, scenario.impact, scenario.scene, scenario.simulation)
+
+
+def fill_crush_stiffness(
+    scenario: Scenario, chosen: Mapping[str, float] | None = None, option: str = "--set"
+) -> tuple[Scenario, dict[str, dict[str, Any]]]:
+    """For one forward run: each crush stiffness the scenario does not give takes the value
+    ``chosen`` by gene name ("B.stiffness_b_npm2"), else the most likely value of its search
+    bounds, else their middle. Returns the scenario with those values in [crush] and, by
+    gene name, each value so chosen, its unit and where it came from ("set" or "assumed",
+    and a sentence). A stiffness neither given, chosen nor searched is an InputError."""
+    chosen = dict(chosen or {})
+    names = [f"{k}.{g}" for k in VEHICLE_KEYS for g in STIFFNESS_GENES]
+    for name in chosen:
+        if name not in names:
+            raise InputError(
+                option,
+                f"{name}: only a crush stiffness the scenario leaves open can be set "
+                f"({', '.join(names)})",
+            )
+        if scenario.crush is None:
+            raise InputError(option, f"{name}: the scenario has no [crush] evidence")
+    if scenario.crush is None:
+        return scenario, {}
+    bounds = scenario.search.bounds if scenario.search else {}
+    notes: dict[str, dict[str, Any]] = {}
+    crush = list(scenario.crush)
+    for i, (key, c) in enumerate(zip(VEHICLE_KEYS, scenario.crush, strict=True)):
+        for gene in STIFFNESS_GENES:
+            name = f"{key}.{gene}"
+            unit = GENE_LIMITS[gene][2]
+            given = getattr(c, gene)
+            if given is not None:
+                if name in chosen:
+                    raise InputError(
+                        option,
+                        f"{name}: [crush.{key}] gives it ({given:.12g} {unit}); --set is for "
+                        "values the scenario leaves to the search",
+                        scenario.source,
+                    )
+                continue
+            if name in chosen:
+                value = chosen[name]
+                note = {"value": value, "unit": unit, "source": "set", "how": f"{option} {name}"}
+            elif name in bounds:
+                b = bounds[name]
+                how = (
+                    f"the most likely value of its search bounds [{b.low:.12g}, {b.high:.12g}]"
+                    if b.likely is not None
+                    else f"the middle of its search bounds [{b.low:.12g}, {b.high:.12g}]"
+                )
+                value = b.likely if b.likely is not None else 0.5 * (b.low + b.high)
+                note = {"value": value, "unit": unit, "source": "assumed", "how": how}
+            else:
+                raise InputError(
+                    f"crush.{key}.{gene}",
+                    f"is neither given nor searched: give it in [crush.{key}], or "
+                    f"{option} {name}=VALUE to simulate with a value",
+                    scenario.source,
+                )
+            try:
+                crush[i] = replace(crush[i], **{gene: value})
+            except InputError as exc:
+                raise InputError(
+                    option if name in chosen else f"search.bounds.{name}",
+                    f"{name}: {exc.problem}",
+                    scenario.source,
+                ) from None
+            notes[name] = note
+    return replace(scenario, crush=(crush[0], crush[1])), notes

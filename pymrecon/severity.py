@@ -18,6 +18,7 @@ from pymrecon.core.crush import (
     principal_direction_of_force,
 )
 from pymrecon.crash import Crash
+from pymrecon.errors import InputError
 from pymrecon.scenario import VEHICLE_KEYS, CrushEvidence
 
 
@@ -47,7 +48,11 @@ def crush_of(
         a = stiffness.get(f"{key}.stiffness_a_npm", c.stiffness_a_npm)
         b = stiffness.get(f"{key}.stiffness_b_npm2", c.stiffness_b_npm2)
         if a is None or b is None:
-            raise ValueError(f"vehicle {key}'s crush stiffness is neither given nor searched")
+            gene = "stiffness_a_npm" if a is None else "stiffness_b_npm2"
+            raise InputError(
+                f"crush.{key}.{gene}",
+                f"is not given: give it in [crush.{key}] or search it (search.bounds.{key}.{gene})",
+            )
         alpha = 0.0
         if vc is not None:
             pdof_deg = principal_direction_of_force(vc.delta_v_mps, vc.heading_rad)[0]

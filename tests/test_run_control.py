@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from pymrecon import cli
+from pymrecon.errors import InputError
 from pymrecon.io import atomic, rundir
 from pymrecon.io.checkpoint import CHECKPOINT_NAME
 from pymrecon.io.scenario_file import load_scenario
@@ -139,6 +140,72 @@ def test_force_removes_every_output_of_the_earlier_run(tmp_path, capsys):
     assert json.loads((out / "result.json").read_text())["run"]["settings"]["population"] == 10
     assert json.loads((out / CHECKPOINT_NAME).read_text())["format"] == "pymrecon-checkpoint"
     assert (out / "notes.txt").read_text() == "the analyst's own file"
+
+
+def test_a_run_leaves_no_lock_file_and_no_bookkeeping(tmp_path, capsys):
+    out = tmp_path / "run"
+    code, _, err = run_main(capsys, "reconstruct", LATERAL, "--out", out, *TINY, "--no-figures")
+    assert code == 0, err
+    names = {p.name for p in out.iterdir()}
+    assert names == {
+        "result.json",
+        "logbook.csv",
+        "logbook.json",
+        "hall_of_fame.json",
+        "scenario.toml",
+        CHECKPOINT_NAME,
+    }
+
+
+def test_force_never_removes_the_input_and_keeps_the_old_results_if_the_run_cannot_start(
+    tmp_path, capsys
+):
+    out = tmp_path / "run"
+    args = ["reconstruct", LATERAL, "--out", out, *TINY]
+    assert run_main(capsys, *args)[0] == 0
+    before = (out / "result.json").read_text()
+    # the scenario itself in the folder, under the name of an output, with bounds that
+    # allow no physical impact: the run is refused, and nothing is lost
+    scenario = out / "scenario.toml"
+    text = LATERAL.read_text().replace("heading_deg = [45.0, 75.0]", "heading_deg = [-135, -105]")
+    scenario.write_text(text)
+    code, _, err = run_main(capsys, "reconstruct", scenario, "--out", out, *TINY, "--force")
+    assert code == 2 and "search.bounds" in err
+    assert scenario.read_text() == text
+    assert (out / "result.json").read_text() == before
+    assert (out / "convergence.png").is_file()
+
+
+def test_a_refused_run_never_removes_the_folder_another_run_made(tmp_path, monkeypatch):
+    """Two runs start on a new folder at the same instant: the one that did not make it
+    (its mkdir found it there) must not remove it when it is refused."""
+    out = tmp_path / "new"
+    real_mkdir = os.mkdir
+
+    def the_other_run_was_first(path, *args, **kwargs):
+        real_mkdir(path, *args, **kwargs)
+        raise FileExistsError(17, "File exists", str(path))
+
+    monkeypatch.setattr(rundir.os, "mkdir", the_other_run_was_first)
+    folder = rundir.RunDirectory(out)
+    folder._make_folders()
+    assert folder.created == []
+    monkeypatch.setattr(rundir.os, "mkdir", real_mkdir)
+    (out / "result.json").write_text("{}")
+    with pytest.raises(InputError, match="is not empty"), rundir.RunDirectory(out):
+        pass
+    assert (out / "result.json").is_file()
+
+
+def test_resume_without_figures_leaves_no_figure_of_another_solution(tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["reconstruct", LATERAL, "--out", out, *TINY]
+    assert run_main(capsys, *args)[0] == 0
+    assert (out / "rest_overlay.png").is_file()
+    code, _, err = run_main(capsys, *args, "--resume", "--no-figures")
+    assert code == 0, err
+    assert not (out / "rest_overlay.png").exists() and not (out / "convergence.png").exists()
+    assert (out / "result.json").is_file()
 
 
 def test_an_unusable_folder_is_refused_before_the_search_and_no_folder_is_left(
@@ -431,7 +498,7 @@ def test_time_left_comes_from_the_generations_after_the_first():
     progress({**row, "gen": 1, "elapsed_s": 4.2})
     lines = log.getvalue().splitlines()
     assert "left" not in lines[0]
-    assert lines[1].endswith("at most about 4 s left")  # 0.2 s x 19, not 4.2 / 1 x 19
+    assert lines[1].endswith("GA at most about 4 s left")  # 0.2 s x 19, not 4.2 / 1 x 19
 
 
 def test_a_long_batch_reports_its_progress(monkeypatch):

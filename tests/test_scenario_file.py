@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
+import importlib.util
 import json
+import math
 import subprocess
 import sys
 import tomllib
@@ -12,7 +15,13 @@ import pytest
 
 from pymrecon.errors import InputError
 from pymrecon.forward import simulate
-from pymrecon.io.scenario_file import load_scenario, scenario_from_dict, write_evidence
+from pymrecon.io.scenario_file import (
+    load_scenario,
+    scenario_from_dict,
+    scenario_to_toml,
+    write_evidence,
+)
+from pymrecon.scenario import Bound, SearchSpace
 
 from .conftest import SCENARIOS
 
@@ -230,3 +239,73 @@ def test_write_evidence_refuses_positions_that_are_not_rest_positions(tmp_path):
     assert proc.returncode == 2
     assert "--write-evidence: the vehicles were still moving at the time limit" in proc.stderr
     assert path.read_text() == before
+
+
+def assert_same_scenario(a, b, path="scenario"):
+    """Equal dataclass trees apart from ``source``; floats to 1e-12 (collided parts are
+    written as a face and an offset, so their perimeter coordinate may round)."""
+    if dataclasses.is_dataclass(a):
+        assert type(a) is type(b), path
+        for f in dataclasses.fields(a):
+            if f.name != "source":
+                assert_same_scenario(getattr(a, f.name), getattr(b, f.name), f"{path}.{f.name}")
+    elif isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys(), path
+        for key in a:
+            assert_same_scenario(a[key], b[key], f"{path}[{key!r}]")
+    elif isinstance(a, (tuple, list)):
+        assert type(a) is type(b) and len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            assert_same_scenario(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) and isinstance(b, (int, float)) and not isinstance(b, bool):
+        assert math.isclose(a, b, rel_tol=1e-12, abs_tol=1e-12), (path, a, b)
+    else:
+        assert a == b and type(a) is type(b), (path, a, b)
+
+
+def built_in_python():
+    """The scenario scenarios/build_in_python.py builds (its build() function)."""
+    spec = importlib.util.spec_from_file_location(
+        "build_in_python", SCENARIOS / "build_in_python.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.build()
+
+
+def round_trip(scenario):
+    return scenario_from_dict(tomllib.loads(scenario_to_toml(scenario)), "written.toml")
+
+
+@pytest.mark.parametrize("path", [*BUNDLED, "build_in_python.py"], ids=lambda p: str(p)[-30:])
+def test_scenario_to_toml_round_trips(path):
+    scenario = built_in_python() if path == "build_in_python.py" else load_scenario(path)
+    back = round_trip(scenario)
+    assert_same_scenario(scenario, back)
+    assert back.source == "written.toml"
+    assert round_trip(back) == back  # and once written, exactly
+    text = scenario_to_toml(scenario)
+    assert "collided_part = {" in text and "inf" not in text and "nan" not in text
+
+
+def test_scenario_to_toml_keeps_part_bounds_across_s_0_with_likely_and_spread():
+    scenario = built_in_python()
+    perim = scenario.vehicles[0].perimeter_m
+    bounds = dict(scenario.search.bounds)
+    bounds["A.part_m"] = Bound(-0.6, 0.4, likely=-0.1, spread=0.2)  # across s = 0
+    bounds["B.part_m"] = Bound(7.0, 8.0, likely=7.25, spread=0.5)  # along the car's right side
+    case = dataclasses.replace(scenario, search=SearchSpace(bounds=bounds, settings={"seed": 4}))
+    back = round_trip(case)
+    assert_same_scenario(case, back)
+    assert back.search.bounds["A.part_m"].likely == pytest.approx(-0.1, abs=1e-12)
+    assert back.search.settings == {"seed": 4}
+    # the same range one perimeter on holds the same parts: kept as the canonical range
+    bounds["A.part_m"] = Bound(perim - 0.6, perim + 0.4)
+    shifted = dataclasses.replace(scenario, search=SearchSpace(bounds=bounds))
+    assert shifted.search.bounds["A.part_m"].low == pytest.approx(-0.6, abs=1e-12)
+    assert shifted.search.bounds["A.part_m"].high == pytest.approx(0.4, abs=1e-12)
+    assert_same_scenario(shifted, round_trip(shifted))
+    # a range over a corner cannot be written as one face: refused where it is made
+    bounds["A.part_m"] = Bound(0.5, 1.5)
+    with pytest.raises(InputError, match=r"search\.bounds\.A\.collided_part: .* one face"):
+        dataclasses.replace(scenario, search=SearchSpace(bounds=bounds))

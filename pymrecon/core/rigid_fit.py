@@ -81,7 +81,12 @@ def best_rigid_fit(
         )
         fx = fitted_squared_error(a, b, np.where(left, x1, x2), shift_low, shift_high)[1]
         f1, f2 = np.where(left, fx, f2), np.where(left, f1, fx)
-    tries.append((lo + hi) / 2.0)
+    # the search's end, and the interval's ends exactly (where a bound holds the best turn)
+    tries += [
+        (lo + hi) / 2.0,
+        np.asarray(turn_low, dtype=float),
+        np.asarray(turn_high, dtype=float),
+    ]
     best_turn = tries[0]
     best_shift, best_error = fitted_squared_error(a, b, best_turn, shift_low, shift_high)
     for turn in tries[1:]:

@@ -1,10 +1,12 @@
-"""Forward results as plain data (JSON) and the trajectory as CSV, in people's units."""
+"""Forward results as plain data (JSON) and the trajectory as CSV, in people's units.
+
+Angles are wrapped to (-180, 180] degrees; JSON is strict (no NaN or Infinity: a
+non-finite result is refused in one line instead of written)."""
 
 from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -14,7 +16,9 @@ import numpy as np
 from pymrecon import __version__
 from pymrecon.core.crush import energy_equivalent_speed_mps, principal_direction_of_force
 from pymrecon.crash import Crash
+from pymrecon.errors import InputError
 from pymrecon.forward import ForwardResult
+from pymrecon.io import jsontext
 from pymrecon.io.atomic import write_text_atomic
 from pymrecon.scenario import VEHICLE_KEYS, Scenario
 from pymrecon.severity import crush_of
@@ -27,6 +31,47 @@ def _speed_dir(v: np.ndarray) -> tuple[float, float]:
 
 def _r(x: float, nd: int = 6) -> float:
     return round(float(x), nd)
+
+
+def _deg(x: float, nd: int = 6) -> float:
+    """An angle in degrees, wrapped to (-180, 180] after rounding to ``nd`` decimals."""
+    return wrap_deg(round(wrap_deg(float(x)), nd)) + 0.0
+
+
+def non_finite_path(data: Any, path: str = "") -> str | None:
+    """The dotted path of the first NaN or infinite number in JSON-ready ``data``, or None."""
+    if isinstance(data, float):
+        return None if math.isfinite(data) else (path or "(top)")
+    if isinstance(data, dict):
+        items: Any = data.items()
+    elif isinstance(data, (list, tuple)):
+        items = enumerate(data)
+    else:
+        return None
+    for key, value in items:
+        found = non_finite_path(value, f"{path}.{key}" if path else str(key))
+        if found is not None:
+            return found
+    return None
+
+
+def check_finite_data(data: Any, source: str | None = None) -> None:
+    """Refuse, in one line, results that hold a non-finite number (the input is beyond
+    what the model computes): nothing of them is printed or written."""
+    where = non_finite_path(data)
+    if where is not None:
+        raise InputError(
+            "",
+            f"the simulation gave a non-finite {where}: the input is beyond what the model "
+            "can compute; check its values",
+            source,
+        )
+
+
+def dumps_strict(data: Any, source: str | None = None) -> str:
+    """Strict JSON (no NaN or Infinity), indented; a non-finite value is an InputError."""
+    check_finite_data(data, source)
+    return jsontext.dumps(data, indent=2)
 
 
 def forward_to_dict(
@@ -43,7 +88,7 @@ def forward_to_dict(
             "feasible": crash.feasible,
             "reason": crash.reason,
             "collision_place_m": [_r(v) for v in crash.collision_place_m],
-            "normal_deg": _r(wrap_deg(rad_to_deg(crash.normal_angle_rad))),
+            "normal_deg": _deg(rad_to_deg(crash.normal_angle_rad)),
             "restitution": scenario.impact.restitution,
             "impulse_ratio": scenario.impact.impulse_ratio,
             "critical_ratio": _r(float(sol.critical_ratio))
@@ -67,7 +112,7 @@ def forward_to_dict(
             "name": vehicle.name,
             "pre_impact": {
                 "speed_kmh": state.speed_kmh,
-                "heading_deg": state.heading_deg,
+                "heading_deg": _deg(state.heading_deg),
                 "collided_part": {
                     "face": face,
                     "offset_m": _r(offset),
@@ -77,16 +122,16 @@ def forward_to_dict(
             },
             "post_impact": {
                 "speed_kmh": _r(post_speed),
-                "direction_deg": _r(post_dir),
+                "direction_deg": _deg(post_dir),
                 "velocity_mps": [_r(v) for v in vc.velocity_after_mps],
                 "yaw_rate_degps": _r(rad_to_deg(vc.yaw_rate_after_radps)),
             },
             "delta_v_kmh": _r(dv_speed),
-            "delta_v_direction_deg": _r(dv_dir),
+            "delta_v_direction_deg": _deg(dv_dir),
         }
         if crash.feasible:
             pdof_deg, clock = principal_direction_of_force(vc.delta_v_mps, vc.heading_rad)
-            entry["pdof_deg"] = _r(pdof_deg)
+            entry["pdof_deg"] = _deg(pdof_deg)
             entry["pdof_clock"] = clock
         if result.motion is not None and result.markers_rest_m is not None:
             m = result.motion
@@ -94,7 +139,7 @@ def forward_to_dict(
             entry["rest_pose"] = {
                 "x_m": _r(m.rest_position_m[i, 0]),
                 "y_m": _r(m.rest_position_m[i, 1]),
-                "heading_deg": _r(rad_to_deg(m.rest_heading_rad[i])),
+                "heading_deg": _deg(rad_to_deg(m.rest_heading_rad[i])),
             }
             entry["rest_markers_m"] = {
                 "front": [_r(v) for v in result.markers_rest_m[i, 0]],
@@ -131,7 +176,7 @@ def _crush_balance(scenario: Scenario, crash: Crash, stiffness: dict[str, float]
         out[key] = {
             "stiffness_a_npm": _r(c.stiffness_a_npm, 3),
             "stiffness_b_npm2": _r(c.stiffness_b_npm2, 3),
-            "pdof_offset_deg": _r(math.degrees(c.pdof_offset_rad)),
+            "pdof_offset_deg": _deg(math.degrees(c.pdof_offset_rad)),
             "crush_energy_kj": _r(c.energy_j / 1000.0),
             "ees_kmh": _r(mps_to_kmh(energy_equivalent_speed_mps(c.energy_j, vehicle.mass_kg))),
             "peak_force_kn": _r(c.peak_force_n / 1000.0),
@@ -146,7 +191,8 @@ def _crush_balance(scenario: Scenario, crash: Crash, stiffness: dict[str, float]
 
 
 def trajectory_csv(scenario: Scenario, result: ForwardResult) -> str:
-    """One row per recorded frame and vehicle: time_s, vehicle, x_m, y_m, heading_deg."""
+    """One row per recorded frame and vehicle: time_s, vehicle, x_m, y_m, heading_deg
+    (wrapped to (-180, 180])."""
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(["time_s", "vehicle", "x_m", "y_m", "heading_deg"])
@@ -161,19 +207,24 @@ def trajectory_csv(scenario: Scenario, result: ForwardResult) -> str:
                         key,
                         f"{x:.6f}",
                         f"{y:.6f}",
-                        f"{rad_to_deg(tr.heading_rad[f, i]):.4f}",
+                        f"{_deg(rad_to_deg(tr.heading_rad[f, i]), 4):.4f}",
                     ]
                 )
     return buf.getvalue()
 
 
 def write_forward_outputs(
-    directory: str | Path, scenario: Scenario, result: ForwardResult
+    directory: str | Path,
+    scenario: Scenario,
+    result: ForwardResult,
+    data: dict[str, Any] | None = None,
 ) -> list[Path]:
-    """simulation.json and trajectory.csv in ``directory``, each written atomically."""
+    """simulation.json and trajectory.csv in ``directory``, each written atomically
+    (``data``: the forward_to_dict of the run when the caller has it, with its notes)."""
+    text = dumps_strict(data or forward_to_dict(scenario, result), scenario.source) + "\n"
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     paths = [d / "simulation.json", d / "trajectory.csv"]
-    write_text_atomic(paths[0], json.dumps(forward_to_dict(scenario, result), indent=2) + "\n")
+    write_text_atomic(paths[0], text)
     write_text_atomic(paths[1], trajectory_csv(scenario, result))
     return paths

@@ -170,12 +170,12 @@ def write_results(result: ReconstructionResult, directory: str | Path) -> list[P
     scenario_bytes = scenario_file_bytes(result.scenario)
     data["scenario_sha256"] = hashlib.sha256(scenario_bytes).hexdigest()
     files["result.json"] = jsontext.dumps(data, indent=2) + "\n"
-    paths = []
+    # the scenario first: result.json, which holds its hash, never stands beside another
+    write_bytes_atomic(d / SCENARIO_COPY, scenario_bytes)  # what `pymrecon render DIR` reads
+    paths = [d / SCENARIO_COPY]
     for name, text in files.items():
         write_text_atomic(d / name, text)
         paths.append(d / name)
-    write_bytes_atomic(d / SCENARIO_COPY, scenario_bytes)  # what `pymrecon render DIR` reads
-    paths.append(d / SCENARIO_COPY)
     return paths
 
 

@@ -1,4 +1,5 @@
-"""Scenario files (TOML): strict reading into a Scenario, and writing evidence back.
+"""Scenario files (TOML): strict reading into a Scenario, writing one (scenario_to_toml),
+and writing evidence back.
 
 Every problem is an InputError naming the file, the dotted field and what is wrong;
 unknown keys are refused with the closest valid name suggested.
@@ -21,6 +22,10 @@ from pymrecon.core.outline import FACES
 from pymrecon.errors import InputError
 from pymrecon.io.atomic import write_text_atomic
 from pymrecon.scenario import (
+    ANGLE_MAX_DEG,
+    GLOBAL_GENES,
+    SEARCH_SETTINGS,
+    VEHICLE_GENES,
     VEHICLE_KEYS,
     Bound,
     CrushEvidence,
@@ -34,7 +39,7 @@ from pymrecon.scenario import (
     VehicleState,
 )
 from pymrecon.units import deg_to_rad
-from pymrecon.vehicle import Vehicle
+from pymrecon.vehicle import Vehicle, check_range
 
 _MISSING = object()
 
@@ -44,38 +49,18 @@ REQUIRED_VEHICLE_FIELDS = tuple(
     f.name for f in fields(Vehicle) if f.default is MISSING and f.name != "yaw_inertia_kgm2"
 )
 STATE_FIELDS = ("speed_kmh", "heading_deg", "sideslip_deg", "yaw_rate_degps")
-#: Search settings a scenario may give (the fields of pymrecon.search.ga.SearchSettings).
-SEARCH_SETTINGS = {
-    "population": int,
-    "generations": int,
-    "elite": int,
-    "crossover_fraction": float,
-    "threshold_mm": float,
-    "seed": int,
-    "mutation_sigma": float,
-    "mutation_shrink": float,
-    "mutation_probability": float,
-    "blend_alpha": float,
-    "tournament_size": int,
-    "child_mutation": float,
-    "repair_tries": int,
-    "placement": bool,
-    "hall_of_fame_size": int,
-    "evaluation_spaces": int,
-    "refine_evaluations": int,
-    "refine_target_mm": float,
-    "refine_sigma": float,
-    "refine_population": int,
-}
-GLOBAL_GENES = ("collision_x_m", "collision_y_m", "restitution", "impulse_ratio")
-VEHICLE_GENES = (
-    "speed_kmh",
-    "heading_deg",
-    "sideslip_deg",
-    "yaw_rate_degps",
-    "stiffness_a_npm",
-    "stiffness_b_npm2",
-)
+__all__ = [
+    "GLOBAL_GENES",
+    "SEARCH_SETTINGS",
+    "VEHICLE_GENES",
+    "evidence_source",
+    "load_scenario",
+    "scenario_from_dict",
+    "scenario_to_toml",
+    "write_evidence",
+]
+#: Marks evidence that pymrecon simulated (and may overwrite in place).
+SIMULATED_SOURCE = "simulated by pymrecon"
 
 
 class _Table:
@@ -157,6 +142,12 @@ class _Table:
     def finish(self) -> None:
         for key in self.data:
             if key not in self.used:
+                if "B" in self.known and isinstance(self.data[key], dict) and _vehicle_like(key):
+                    raise self.error(
+                        key,
+                        "pymrecon supports two vehicles, A and B, for now (a third vehicle "
+                        "is not supported)",
+                    )
                 close = difflib.get_close_matches(key, sorted(self.used | self.known), n=1)
                 hint = f"; did you mean {close[0]!r}?" if close else ""
                 raise self.error(key, f"unknown key{hint}")
@@ -165,6 +156,12 @@ class _Table:
         """Declare keys that are valid here even when absent (for suggestions)."""
         self.known = set(keys)
         return self
+
+
+def _vehicle_like(key: str) -> bool:
+    """A key that names a vehicle (a capital letter, maybe with digits: C, V3)."""
+    head, tail = key[:1], key[1:]
+    return head.isalpha() and head.isupper() and len(tail) <= 2 and (not tail or tail.isalnum())
 
 
 def _show(value: Any) -> str:
@@ -207,12 +204,14 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<scenario>") -> Scen
         "pre_impact",
         "evidence",
         "search",
+        "crush",
     )
     name = top.text("name", "")
     description = top.text("description", "")
     scene = _scene(top.table("scene", required=False), source)
     vehicles_t = top.table("vehicles")
     assert vehicles_t is not None
+    vehicles_t.expect(*VEHICLE_KEYS)
     vehicles = tuple(_vehicle(_sub(vehicles_t, key), key) for key in VEHICLE_KEYS)
     vehicles_t.finish()
     impact = _impact(top.table("impact", required=False), source)
@@ -222,25 +221,28 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<scenario>") -> Scen
     ev_t = top.table("evidence", required=False)
     evidence = _evidence(ev_t, vehicles) if ev_t else None
     search_t = top.table("search", required=False)
-    search = _search(search_t, vehicles) if search_t else None
+    search = _search(search_t, vehicles) if search_t is not None else None
     crush_t = top.table("crush", required=False)
     crush, crush_weight, force_weight = _crush(crush_t) if crush_t else (None, 100.0, 0.0)
     top.finish()
-    return Scenario(
-        vehicles=vehicles,  # type: ignore[arg-type]
-        scene=scene,
-        impact=impact,
-        pre_impact=pre,
-        evidence=evidence,
-        simulation=simulation,
-        search=search,
-        crush=crush,
-        crush_weight_mm_per_kj=crush_weight,
-        crush_force_weight_mm_per_kn=force_weight,
-        name=name,
-        description=description,
-        source=source,
-    )
+    try:
+        return Scenario(
+            vehicles=vehicles,  # type: ignore[arg-type]
+            scene=scene,
+            impact=impact,
+            pre_impact=pre,
+            evidence=evidence,
+            simulation=simulation,
+            search=search,
+            crush=crush,
+            crush_weight_mm_per_kj=crush_weight,
+            crush_force_weight_mm_per_kn=force_weight,
+            name=name,
+            description=description,
+            source=source,
+        )
+    except InputError as exc:
+        raise exc.within("", source) from None
 
 
 def _sub(table: _Table, key: str) -> _Table:
@@ -287,7 +289,12 @@ def _vehicle(t: _Table, key: str) -> Vehicle:
     if "yaw_inertia_kgm2" not in kwargs:
         raise t.error("yaw_inertia_kgm2", "is required (or radius_of_gyration_m)")
     t.finish()
-    return _build(Vehicle, t, kwargs)
+    try:
+        return Vehicle(**kwargs)
+    except InputError as exc:
+        if exc.field == "yaw_inertia_kgm2" and t.has("radius_of_gyration_m"):
+            exc = InputError("radius_of_gyration_m", exc.problem)
+        raise _wrap(exc, t) from None
 
 
 def _impact(t: _Table | None, source: str) -> ImpactModel:
@@ -332,7 +339,7 @@ def _part(t: _Table, key: str, vehicle: Vehicle, ranged: bool = False) -> Any:
     assert part is not None
     part.expect("face", "offset_m")
     face = _face(part)
-    half = vehicle.half_width_m if face in ("front", "rear") else 0.5 * vehicle.length_m
+    half = vehicle.face_half_length_m(face)
     if ranged:
         bound = _bound(part, "offset_m")
         for value in (bound.low, bound.high):
@@ -341,10 +348,8 @@ def _part(t: _Table, key: str, vehicle: Vehicle, ranged: bool = False) -> Any:
                     "offset_m", f"{value:g} m is off the {face} face (|offset| <= {half:g} m)"
                 )
         part.finish()
-        ends = sorted(vehicle.part_from_face(face, v) for v in (bound.low, bound.high))
-        if (ends[1] - ends[0]) > 0.5 * vehicle.perimeter_m:  # the range spans s = 0
-            ends = [ends[1] - vehicle.perimeter_m, ends[0]]
-        return Bound(ends[0], ends[1])
+        low, high, likely = vehicle.part_range(face, bound.low, bound.high, bound.likely)
+        return Bound(low, high, likely, bound.spread)
     offset = part.number("offset_m", 0.0)
     if abs(offset) > half + 1e-9:
         raise part.error(
@@ -384,7 +389,12 @@ def _evidence(t: _Table, vehicles: tuple[Vehicle, ...]) -> tuple[RestEvidence, R
             pose = _sub(ev, "rest_pose")
             pose.expect("x_m", "y_m", "heading_deg")
             cm = (pose.number("x_m"), pose.number("y_m"))
-            heading = deg_to_rad(pose.number("heading_deg"))
+            heading_deg = pose.number("heading_deg")
+            try:
+                check_range("heading_deg", heading_deg, -ANGLE_MAX_DEG, ANGLE_MAX_DEG, "deg")
+            except InputError as exc:
+                raise _wrap(exc, pose) from None
+            heading = deg_to_rad(heading_deg)
             pose.finish()
             pts = local_to_global(vehicle.markers_local(), cm, heading)
             kwargs = {"front_m": tuple(map(float, pts[0])), "rear_m": tuple(map(float, pts[1]))}
@@ -482,19 +492,50 @@ def _search(t: _Table, vehicles: tuple[Vehicle, ...]) -> SearchSpace:
             vt.finish()
         bt.finish()
     t.finish()
-    return SearchSpace(bounds=bounds, settings=settings)
+    return _build(SearchSpace, t, {"bounds": bounds, "settings": settings})
+
+
+def evidence_source(path: str | Path) -> str | None:
+    """The ``source`` of a scenario file's [evidence] ("" when not given), or None when the
+    file has no [evidence] (or cannot be read as TOML: the caller reports that)."""
+    try:
+        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None
+    evidence = data.get("evidence")
+    if not isinstance(evidence, dict):
+        return None
+    source = evidence.get("source", "")
+    return source if isinstance(source, str) else ""
+
+
+def evidence_is_measured(path: str | Path) -> bool:
+    """Whether the file holds [evidence] that pymrecon did not simulate (measured)."""
+    source = evidence_source(path)
+    return source is not None and not source.startswith(SIMULATED_SOURCE)
 
 
 def write_evidence(
     path: str | Path,
     evidence: tuple[RestEvidence, RestEvidence],
     note: str = "",
+    dt_s: float | None = None,
 ) -> None:
-    """Replace the [evidence] of a scenario file, keeping its comments and layout."""
+    """Replace the [evidence] of a scenario file, keeping its comments and layout; with
+    ``dt_s``, also set [simulation] dt_s (the time step that produced the evidence)."""
     text = Path(path).read_text(encoding="utf-8")
     doc = tomlkit.parse(text)
+    if dt_s is not None:
+        simulation = doc.get("simulation")
+        if isinstance(simulation, dict):
+            simulation["dt_s"] = dt_s
+        else:
+            table = tomlkit.table()
+            table.add("dt_s", dt_s)
+            doc.add(tomlkit.nl())
+            doc.add("simulation", table)
     table = tomlkit.table()
-    table.add("source", f"simulated by pymrecon {__version__}{note}")
+    table.add("source", f"{SIMULATED_SOURCE} {__version__}{note}")
     for key, ev in zip(VEHICLE_KEYS, evidence, strict=True):
         sub = tomlkit.table()
         sub.add("front_m", [round(v, 6) for v in ev.front_m])
@@ -506,3 +547,127 @@ def write_evidence(
         doc.add(tomlkit.nl())
         doc.add("evidence", table)
     write_text_atomic(path, tomlkit.dumps(doc))
+
+
+def scenario_to_toml(scenario: Scenario) -> str:
+    """A scenario file (TOML) of a valid Scenario: :func:`scenario_from_dict` of it gives the
+    scenario back (apart from ``source``; collided parts, written as a face and an offset,
+    to rounding). Every value is written, defaults too, so the file says all it assumes."""
+    doc = tomlkit.document()
+    doc.add(tomlkit.comment(f"written by pymrecon {__version__}"))
+    doc.add("name", scenario.name)
+    doc.add("description", scenario.description)
+    doc.add("scene", _values(scenario.scene))
+    vehicles = tomlkit.table(is_super_table=True)
+    for key, vehicle in zip(VEHICLE_KEYS, scenario.vehicles, strict=True):
+        table = tomlkit.table()
+        table.add("name", vehicle.name)
+        for name in VEHICLE_FIELDS:
+            table.add(name, getattr(vehicle, name))
+        vehicles.add(key, table)
+    doc.add("vehicles", vehicles)
+    doc.add("impact", _values(scenario.impact))
+    doc.add("simulation", _values(scenario.simulation))
+    if scenario.pre_impact is not None:
+        pre = tomlkit.table()
+        pre.add("collision_place_m", list(scenario.pre_impact.collision_place_m))
+        for key, vehicle, state in zip(
+            VEHICLE_KEYS, scenario.vehicles, scenario.pre_impact.states(), strict=True
+        ):
+            table = tomlkit.table()
+            for name in STATE_FIELDS:
+                table.add(name, getattr(state, name))
+            face, offset = vehicle.face_of_part(state.part_m)
+            table.add("collided_part", _inline({"face": face, "offset_m": _offset(offset)}))
+            pre.add(key, table)
+        doc.add("pre_impact", pre)
+    if scenario.search is not None:
+        doc.add("search", _search_table(scenario))
+    if scenario.evidence is not None:
+        evidence = tomlkit.table(is_super_table=True)
+        for key, ev in zip(VEHICLE_KEYS, scenario.evidence, strict=True):
+            table = tomlkit.table()
+            table.add("front_m", list(ev.front_m))
+            table.add("rear_m", list(ev.rear_m))
+            evidence.add(key, table)
+        doc.add("evidence", evidence)
+    if scenario.crush is not None:
+        crush = tomlkit.table()
+        crush.add("weight_mm_per_kj", scenario.crush_weight_mm_per_kj)
+        crush.add("force_weight_mm_per_kn", scenario.crush_force_weight_mm_per_kn)
+        for key, c in zip(VEHICLE_KEYS, scenario.crush, strict=True):
+            table = tomlkit.table()
+            table.add("face", c.face)
+            table.add("depths_m", list(c.depths_m))
+            table.add("width_m", c.width_m)
+            for name in ("stiffness_a_npm", "stiffness_b_npm2"):
+                if getattr(c, name) is not None:
+                    table.add(name, getattr(c, name))
+            crush.add(key, table)
+        doc.add("crush", crush)
+    return tomlkit.dumps(doc)
+
+
+def _offset(offset_m: float) -> float:
+    """An offset along a face to 1e-12 m: the number people wrote, not its rounding noise."""
+    return round(offset_m, 12) + 0.0
+
+
+def _values(obj: Any) -> Any:
+    table = tomlkit.table()
+    for f in fields(obj):
+        table.add(f.name, getattr(obj, f.name))
+    return table
+
+
+def _inline(values: dict[str, Any]) -> Any:
+    table = tomlkit.inline_table()
+    table.update(values)
+    return table
+
+
+def _bound_item(bound: Bound, low: float, high: float, likely: float | None) -> Any:
+    """A bound as [low, high], or {low, high, likely, spread} when it has either."""
+    if bound.likely is None and bound.spread is None:
+        return [low, high]
+    values: dict[str, Any] = {"low": low, "high": high}
+    if likely is not None:
+        values["likely"] = likely
+    if bound.spread is not None:
+        values["spread"] = bound.spread
+    return _inline(values)
+
+
+def _search_table(scenario: Scenario) -> Any:
+    search = scenario.search
+    assert search is not None
+    table = tomlkit.table()
+    for key, value in search.settings.items():
+        table.add(key, value)
+    if not search.bounds:
+        return table
+    bounds = tomlkit.table()
+    for gene in GLOBAL_GENES:
+        if gene in search.bounds:
+            b = search.bounds[gene]
+            bounds.add(gene, _bound_item(b, b.low, b.high, b.likely))
+    for key, vehicle in zip(VEHICLE_KEYS, scenario.vehicles, strict=True):
+        sub = tomlkit.table()
+        for gene in VEHICLE_GENES:
+            b = search.bounds.get(f"{key}.{gene}")
+            if b is not None:
+                sub.add(gene, _bound_item(b, b.low, b.high, b.likely))
+        part = search.bounds.get(f"{key}.part_m")
+        if part is not None:
+            on_face = vehicle.part_range_on_face(part.low, part.high)
+            assert on_face is not None  # a valid Scenario's part bounds lie on one face
+            face, low, high = on_face
+            likely = None if part.likely is None else vehicle.offset_on_face(face, part.likely)
+            offsets = _bound_item(
+                part, _offset(low), _offset(high), None if likely is None else _offset(likely)
+            )
+            sub.add("collided_part", _inline({"face": face, "offset_m": offsets}))
+        if len(sub):
+            bounds.add(key, sub)
+    table.add("bounds", bounds)
+    return table

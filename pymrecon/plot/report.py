@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 from pymrecon.forward import ForwardResult, run_forward
 from pymrecon.plot.figures import convergence_figure, rest_overlay_figure, save_figure
 from pymrecon.plot.video import MotionRenderer, render_video
-from pymrecon.scenario import ImpactModel, PreImpact, Scenario
+from pymrecon.scenario import FRAME_RATE_RANGE_HZ, ImpactModel, PreImpact, Scenario
 
 if TYPE_CHECKING:
     from pymrecon.search.result import ReconstructionResult
@@ -39,9 +39,12 @@ def write_reconstruction_figures(result: ReconstructionResult, directory: str | 
 def forward_for_video(
     scenario: Scenario, pre: PreImpact, impact: ImpactModel, fps: float, speed: float
 ) -> ForwardResult:
-    """The forward run with its trajectory recorded at least as often as the frames need."""
-    rate = max(scenario.simulation.frame_rate_hz, fps / speed)
-    settings = dataclasses.replace(scenario.simulation, frame_rate_hz=rate)
+    """The forward run with its trajectory recorded at least as often as the frames need
+    (and at most once a step: the frames between are interpolated)."""
+    settings = scenario.simulation
+    most = min(FRAME_RATE_RANGE_HZ[1], 1.0 / settings.dt_s)
+    rate = max(settings.frame_rate_hz, min(fps / speed, most))
+    settings = dataclasses.replace(settings, frame_rate_hz=rate)
     return run_forward(scenario.vehicles, pre, impact, scenario.scene, settings)
 
 

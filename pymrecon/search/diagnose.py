@@ -52,7 +52,7 @@ def _draw(space: GeneSpace, rng: np.random.Generator, n: int) -> np.ndarray:
 def explain_no_physical_impact(scenario: Scenario, space: GeneSpace, seed: int = 0) -> str:
     """One sentence: what is wrong with the impacts the bounds allow, and which bounds to
     widen ('' if physical impacts are not rare after all)."""
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(seed % 2**32)
     statuses = _statuses(scenario, space, _draw(space, rng, SAMPLES))
     physical = sum(s == ImpactStatus.OK for s in statuses)
     counts = Counter(s for s in statuses if s != ImpactStatus.OK)
