@@ -28,6 +28,7 @@ from pymrecon.search.reconstruct import reconstruct
 from pymrecon.search.workers import MAX_SPACE_CANDIDATES, spaces_for, usable_workers
 
 from .conftest import SCENARIOS
+from .test_robustness import cli as spawn
 
 LATERAL = SCENARIOS / "oblique_lateral.toml"
 TINY = ["--population", "10", "--generations", "1", "--no-refine", "--workers", "1"]
@@ -37,16 +38,6 @@ def run_main(capsys, *args):
     code = cli.main([str(a) for a in args])
     out, err = capsys.readouterr()
     return code, out, err
-
-
-def spawn(*args, **kwargs):
-    return subprocess.Popen(
-        [sys.executable, "-m", "pymrecon.cli", *map(str, args)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        **kwargs,
-    )
 
 
 def children(pid: int) -> set[int]:
