@@ -434,6 +434,17 @@ def _say_if_slow(text: str, after_s: float = 1.0, quiet: bool = False) -> Iterat
         timer.cancel()
 
 
+def _warm_up(problem: Any) -> None:
+    """Simulate a few candidates drawn within the bounds (its own generator: the search's
+    is untouched), so that the compiled kernel is loaded, or compiled, now."""
+    import numpy as np
+
+    space = problem.space
+    rng = np.random.default_rng(0)
+    vectors = space.low + rng.random((32, len(space))) * (space.high - space.low)
+    problem.evaluate_many(vectors.tolist())
+
+
 def _resume_command(args: argparse.Namespace) -> str:
     return f"pymrecon reconstruct {args.scenario} --out {args.out} --resume (and the same options)"
 
@@ -483,6 +494,11 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
         placement=False if args.no_placement else None,
     )
     problem = ReconstructionProblem.from_scenario(scenario)  # the gene space and evidence
+    with _say_if_slow(
+        "compiling the simulation kernel (once after an install: a few seconds)",
+        quiet=args.quiet,
+    ):
+        _warm_up(problem)  # here, before the workers start: they inherit it compiled
     largest = max(settings.population, settings.refine_population)
     workers, why = usable_workers(args.workers, largest, settings.evaluation_spaces)
     if why:
