@@ -174,7 +174,15 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     in_place = False
     if args.write_evidence:
         target = Path(args.write_evidence)
-        in_place = target.resolve() == Path(args.scenario).resolve()
+        if target.is_dir():
+            raise InputError("--write-evidence", f"{target} is a folder: give a file name")
+        in_place = target.exists() and os.path.samefile(target, args.scenario)  # links too
+        if target.exists() and not in_place and not args.force:
+            raise InputError(
+                "--write-evidence",
+                f"{target} exists: choose a new file, or --force to replace it with a copy "
+                "of the scenario and the simulated evidence",
+            )
         if in_place and not args.force and evidence_is_measured(args.scenario):
             source = evidence_source(args.scenario) or "no source given"
             raise InputError(
@@ -220,7 +228,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             replace(scenario, evidence=result.evidence())
         except InputError as exc:
             raise InputError(
-                "--write-evidence", f"the simulated rest positions are not valid evidence: {exc}"
+                "--write-evidence",
+                f"the simulated rest positions are not valid evidence: {exc}",
+                scenario.source,
             ) from None
         target = Path(args.write_evidence)
         if not in_place:

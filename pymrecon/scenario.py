@@ -35,10 +35,14 @@ FRAME_RATE_RANGE_HZ = (0.1, 1000.0)
 STIFFNESS_A_MAX_NPM = 1.0e6  #: CRASH3 A (cars: 2e4 to 8e4 N/m)
 STIFFNESS_B_MAX_NPM2 = 1.0e8  #: CRASH3 B (cars: 2e5 to 3e6 N/m^2)
 CRUSH_WEIGHT_MAX = 1.0e6  #: mm per kJ, mm per kN
-#: Measured rest markers must be the vehicle's marker spacing apart within this fraction.
+#: Measured rest markers must be the vehicle's marker spacing apart within this fraction
+#: (survey error), plus the crush depth of a crushed front or rear face.
 MARKER_SPACING_TOLERANCE = 0.05
-#: The two rest outlines may overlap by at most this much (m).
+#: The two rigid rest outlines may overlap by at most this much (m) plus what crush can
+#: explain: the depths measured in [crush], else UNMEASURED_CRUSH_M. Vehicles that come to
+#: rest engaged overlap by their crush (the model's own rigid outlines too).
 REST_OVERLAP_TOLERANCE_M = 0.10
+UNMEASURED_CRUSH_M = 1.0
 #: A crush width may exceed the damaged face's length by at most this fraction.
 CRUSH_WIDTH_TOLERANCE = 0.01
 
@@ -523,23 +527,32 @@ class Scenario:
     def _check_evidence(
         self, vehicles: tuple[Vehicle, ...], evidence: tuple[RestEvidence, ...]
     ) -> None:
-        for key, vehicle, ev in zip(VEHICLE_KEYS, vehicles, evidence, strict=True):
+        crush = self._pair("crush", self.crush, CrushEvidence)
+        for i, (key, vehicle, ev) in enumerate(zip(VEHICLE_KEYS, vehicles, evidence, strict=True)):
             measured = math.dist(ev.front_m, ev.rear_m)
             spacing = vehicle.length_m  # the centres of the front and rear faces
-            if abs(measured - spacing) > MARKER_SPACING_TOLERANCE * spacing:
+            shortened = (
+                max(crush[i].depths_m) if crush and crush[i].face in ("front", "rear") else 0.0
+            )
+            low = spacing * (1.0 - MARKER_SPACING_TOLERANCE) - shortened
+            if not low <= measured <= spacing * (1.0 + MARKER_SPACING_TOLERANCE):
+                extra = f" and {shortened:g} m of crush" if shortened else ""
                 raise InputError(
                     f"evidence.{key}",
                     f"front_m and rear_m are measured {measured:.2f} m apart, vehicle {key}'s "
                     f"markers are {spacing:.2f} m apart (tolerance "
-                    f"{100 * MARKER_SPACING_TOLERANCE:g} %)",
+                    f"{100 * MARKER_SPACING_TOLERANCE:g} %{extra}): give the positions of the "
+                    "centres of its front and rear faces",
                 )
         overlap = rest_overlap_m(vehicles, evidence)  # type: ignore[arg-type]
-        if overlap > REST_OVERLAP_TOLERANCE_M:
+        crushed = sum(max(c.depths_m) for c in crush) if crush else UNMEASURED_CRUSH_M
+        allowed = REST_OVERLAP_TOLERANCE_M + crushed
+        if overlap > allowed:
+            where = "the crush measured in [crush]" if crush else "unmeasured crush"
             raise InputError(
                 "evidence",
-                f"the rest outlines of A and B placed on the markers overlap by {overlap:.2f} m "
-                f"(at most {REST_OVERLAP_TOLERANCE_M:.2f} m): two vehicles cannot rest "
-                "inside each other",
+                f"the rest outlines of A and B placed on the markers overlap by {overlap:.2f} m, "
+                f"more than {where} can explain (at most {allowed:.2f} m): check the markers",
             )
 
     def _check_crush(self, vehicles: tuple[Vehicle, ...], crush: tuple[CrushEvidence, ...]) -> None:

@@ -38,9 +38,11 @@ def check_range(
         )
 
 
-#: Physical limits of a vehicle (kg, m, -): a motorcycle to a laden articulated truck.
-MASS_RANGE_KG = (50.0, 60000.0)
-SIZE_RANGE_M = (0.5, 25.0)
+#: Physical limits of a vehicle (kg, m): an e-scooter to a laden road train (the model
+#: treats any vehicle as one rigid body: articulation is not modelled).
+MASS_RANGE_KG = (10.0, 200000.0)
+LENGTH_RANGE_M = (0.5, 60.0)
+WIDTH_RANGE_M = (0.3, 4.0)
 #: Drag and yaw-moment coefficients at most this (ordinary vehicles: 0.2 to 1.5).
 COEFFICIENT_MAX = 5.0
 FRONTAL_AREA_MAX_M2 = 50.0
@@ -81,9 +83,9 @@ class Vehicle:
             check_finite(f.name, value, positive=not nonneg, nonneg=nonneg)
         if not isinstance(self.name, str):
             raise InputError("name", f"must be a string, got {self.name!r}")
-        check_range("mass_kg", self.mass_kg, *MASS_RANGE_KG, "kg", "a motorcycle to a laden truck")
-        for name in ("length_m", "width_m"):
-            check_range(name, getattr(self, name), *SIZE_RANGE_M, "m")
+        check_range("mass_kg", self.mass_kg, *MASS_RANGE_KG, "kg", "an e-scooter to a road train")
+        check_range("length_m", self.length_m, *LENGTH_RANGE_M, "m")
+        check_range("width_m", self.width_m, *WIDTH_RANGE_M, "m")
         for name in ("drag_cx", "drag_cy", "yaw_moment_cmz"):
             check_range(name, getattr(self, name), 0.0, COEFFICIENT_MAX)
         check_range("frontal_area_m2", self.frontal_area_m2, 0.0, FRONTAL_AREA_MAX_M2, "m^2")

@@ -9,6 +9,7 @@ import dataclasses
 import io
 import json
 import math
+import os
 import re
 import tomllib
 
@@ -25,6 +26,7 @@ from pymrecon.scenario import (
     SearchSpace,
     VehicleState,
 )
+from pymrecon.vehicle import Vehicle
 
 from .conftest import SCENARIOS
 from .test_scenario_file import set_path
@@ -141,8 +143,8 @@ def test_an_impossible_speed_is_refused_and_json_never_holds_nan(capsys, tmp_pat
         ("pre_impact.A.yaw_rate_degps", 5000.0, "pre_impact.A.yaw_rate_degps: must be within"),
         ("pre_impact.B.sideslip_deg", 200.0, "pre_impact.B.sideslip_deg: must be within"),
         ("pre_impact.collision_place_m", [1e6, 0.0], "pre_impact.collision_place_m: 1e+06 m"),
-        ("vehicles.A.mass_kg", 1e9, "vehicles.A.mass_kg: must be within [50, 60000] kg"),
-        ("vehicles.B.length_m", 300.0, "vehicles.B.length_m: must be within [0.5, 25] m"),
+        ("vehicles.A.mass_kg", 1e9, "vehicles.A.mass_kg: must be within [10, 200000] kg"),
+        ("vehicles.B.length_m", 300.0, "vehicles.B.length_m: must be within [0.5, 60] m"),
         ("vehicles.A.radius_of_gyration_m", 40.0, "vehicles.A.radius_of_gyration_m: "),
         ("scene.mu", 7.0, "scene.mu: must be within [0, 2]"),
         ("impact.secondary_friction", 5.0, "impact.secondary_friction: must be within [0, 2]"),
@@ -161,7 +163,8 @@ def test_rest_markers_must_fit_the_vehicles_marker_spacing():
     assert error.field == "evidence.A"
     assert str(error) == (
         "case.toml: evidence.A: front_m and rear_m are measured 1.00 m apart, vehicle A's "
-        "markers are 4.60 m apart (tolerance 5 %)"
+        "markers are 4.60 m apart (tolerance 5 %): give the positions of the centres of its "
+        "front and rear faces"
     )
 
 
@@ -334,6 +337,14 @@ def test_write_evidence_in_place_over_measured_evidence_needs_force(capsys, tmp_
     ) in err
     code, out, err = simulate_cli(capsys, path, "--write-evidence", path)  # the same file
     assert code == 2 and path.read_text() == before
+    link = tmp_path / "link.toml"  # a hard link is the same file under another name
+    os.link(path, link)
+    code, out, err = simulate_cli(capsys, link, "--write-evidence", path)
+    assert code == 2 and path.read_text() == before
+    other = tmp_path / "other.toml"  # an existing FILE is not replaced without --force
+    other.write_text(before)
+    code, out, err = simulate_cli(capsys, path, "--write-evidence", other)
+    assert code == 2 and f"{other} exists" in err and other.read_text() == before
     code, out, err = simulate_cli(capsys, path, "--write-evidence", "--force")
     assert code == 0, err
     assert "simulated by pymrecon" in path.read_text()
@@ -369,3 +380,45 @@ def test_a_third_vehicle_is_refused_saying_two_are_supported(table):
         f"case.toml: {table}.C: pymrecon supports two vehicles, A and B, for now "
         "(a third vehicle is not supported)"
     )
+
+
+def test_vehicles_resting_engaged_and_crushed_faces_are_accepted():
+    """Real evidence that the rigid model must take: vehicles at rest in contact overlap by
+    their crush, a crushed front face brings the front marker back, a road train is long."""
+    data = data_of("oblique_lateral")
+    (fx, fy), (rx, ry) = data["evidence"]["A"]["front_m"], data["evidence"]["A"]["rear_m"]
+    d = math.hypot(fx - rx, fy - ry)
+    ux, uy = (fx - rx) / d, (fy - ry) / d
+    # B right behind A, 0.5 m into it along A's axis (the two rigid outlines overlap)
+    b_front = [rx + 0.5 * ux, ry + 0.5 * uy]
+    length_b = data["vehicles"]["B"]["length_m"]
+    data["evidence"]["B"] = {
+        "front_m": b_front,
+        "rear_m": [b_front[0] - length_b * ux, b_front[1] - length_b * uy],
+    }
+    scenario_from_dict(data, "case.toml")  # accepted: unmeasured crush explains 0.5 m
+    data["evidence"]["B"]["front_m"] = [rx + 3.0 * ux, ry + 3.0 * uy]  # 3 m: impossible
+    data["evidence"]["B"]["rear_m"] = [rx + (3.0 - length_b) * ux, ry + (3.0 - length_b) * uy]
+    assert "more than unmeasured crush can explain" in refused(data).problem
+    crushed = data_of("oblique_rear_crush")
+    face = crushed["crush"]["A"]["face"]
+    depth = max(crushed["crush"]["A"]["depths_m"])
+    assert face in ("front", "rear")
+    (fx, fy), (rx, ry) = crushed["evidence"]["A"]["front_m"], crushed["evidence"]["A"]["rear_m"]
+    d = math.hypot(fx - rx, fy - ry)
+    short = d * 0.95 - 0.9 * depth  # beyond survey error, within survey error plus crush
+    scale = short / d
+    crushed["evidence"]["A"]["front_m"] = [rx + (fx - rx) * scale, ry + (fy - ry) * scale]
+    scenario_from_dict(crushed, "case.toml")
+    # a 25.25 m, 72 t road train (one rigid body: articulation is not modelled)
+    train = Vehicle.from_radius_of_gyration(
+        6.5,
+        mass_kg=72000.0,
+        length_m=25.25,
+        width_m=2.55,
+        cm_to_front_axle_m=10.0,
+        cm_to_rear_axle_m=11.0,
+        front_track_m=2.05,
+        rear_track_m=1.85,
+    )
+    assert train.length_m == 25.25

@@ -35,7 +35,8 @@ def _r(x: float, nd: int = 6) -> float:
 
 def _deg(x: float, nd: int = 6) -> float:
     """An angle in degrees, wrapped to (-180, 180] after rounding to ``nd`` decimals."""
-    return wrap_deg(round(wrap_deg(float(x)), nd)) + 0.0
+    r = round(wrap_deg(float(x)), nd)
+    return 180.0 if r <= -180.0 else r + 0.0
 
 
 def non_finite_path(data: Any, path: str = "") -> str | None:

@@ -472,6 +472,12 @@ def _search(t: _Table, vehicles: tuple[Vehicle, ...]) -> SearchSpace:
                 settings[key] = t.boolean(key)
             else:
                 settings[key] = t.integer(key) if kind is int else t.number(key)
+    from pymrecon.search.ga import SearchSettings  # the settings' own ranges, checked now
+
+    try:
+        SearchSettings(**settings)
+    except InputError as exc:
+        raise _wrap(exc, t) from None
     bounds: dict[str, Bound] = {}
     bt = t.table("bounds", required=False)
     if bt is not None:
