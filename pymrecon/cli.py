@@ -146,7 +146,6 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from pymrecon.io.atomic import write_bytes_atomic
     from pymrecon.io.export import (
         check_finite_data,
-        dumps_strict,
         forward_to_dict,
         write_forward_outputs,
     )
@@ -209,12 +208,17 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         if picked:
             data[key] = picked
     check_finite_data(data, scenario.source)
-    print(dumps_strict(data, scenario.source) if args.json else _format_simulation(data))
+    print(jsontext.dumps(data, indent=2) if args.json else _format_simulation(data))
     if result.motion is not None and result.motion.time_limit_reached:
         print("pymrecon: warning: time limit reached before rest", file=sys.stderr)
     if args.out:
-        for path in write_forward_outputs(args.out, scenario, result, data):
-            if not args.json:
+        from pymrecon.io.rundir import RunDirectory
+
+        # held while written, as any run's folder (its other files are left as they are)
+        with RunDirectory(args.out, resume=True):
+            paths = write_forward_outputs(args.out, scenario, result, data)
+        if not args.json:
+            for path in paths:
                 print(f"wrote {path}")
     if args.write_evidence:
         if result.motion is not None and result.motion.time_limit_reached:

@@ -39,27 +39,10 @@ def _deg(x: float, nd: int = 6) -> float:
     return 180.0 if r <= -180.0 else r + 0.0
 
 
-def non_finite_path(data: Any, path: str = "") -> str | None:
-    """The dotted path of the first NaN or infinite number in JSON-ready ``data``, or None."""
-    if isinstance(data, float):
-        return None if math.isfinite(data) else (path or "(top)")
-    if isinstance(data, dict):
-        items: Any = data.items()
-    elif isinstance(data, (list, tuple)):
-        items = enumerate(data)
-    else:
-        return None
-    for key, value in items:
-        found = non_finite_path(value, f"{path}.{key}" if path else str(key))
-        if found is not None:
-            return found
-    return None
-
-
 def check_finite_data(data: Any, source: str | None = None) -> None:
     """Refuse, in one line, results that hold a non-finite number (the input is beyond
     what the model computes): nothing of them is printed or written."""
-    where = non_finite_path(data)
+    where = jsontext.non_finite_path(data)
     if where is not None:
         raise InputError(
             "",

@@ -167,6 +167,9 @@ def write_results(result: ReconstructionResult, directory: str | Path) -> list[P
         "logbook.json": jsontext.dumps(logbook, indent=2) + "\n",
         "hall_of_fame.json": jsontext.dumps(hall, indent=2) + "\n",
     }
+    bad = jsontext.non_finite_path(data)
+    if bad is not None:  # written as null, and said so: never a silent gap
+        data["warnings"].append(f"{bad} is not a finite number: written as null")
     scenario_bytes = scenario_file_bytes(result.scenario)
     data["scenario_sha256"] = hashlib.sha256(scenario_bytes).hexdigest()
     files["result.json"] = jsontext.dumps(data, indent=2) + "\n"
