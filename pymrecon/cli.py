@@ -466,13 +466,13 @@ def _resume_command(args: argparse.Namespace) -> str:
 def _cmd_reconstruct(args: argparse.Namespace) -> int:
     from pymrecon.io.rundir import RunDirectory
     from pymrecon.io.scenario_file import load_scenario
-    from pymrecon.search.resources import (
+    from pymrecon.parallel.resources import (
         USABLE_FRACTION,
         available_memory_bytes,
         estimate_memory_bytes,
         gib,
     )
-    from pymrecon.search.workers import usable_workers
+    from pymrecon.parallel.workers import usable_workers
 
     if args.no_refine and args.refine_evaluations is not None:
         raise InputError("--refine-evaluations", "contradicts --no-refine: give one or the other")
@@ -484,17 +484,18 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     with _say_if_slow(
         "loading the simulation kernel (the first run after an install compiles it: a few seconds)",
+        after_s=3.0,  # imports alone take a second or two on a busy machine
         quiet=args.quiet,
     ):
+        from pymrecon.inference.genes import truth_outside_bounds
+        from pymrecon.inference.problem import ReconstructionProblem
         from pymrecon.io.checkpoint import (
             CHECKPOINT_NAME,
             fingerprint,
             read_checkpoint,
             write_checkpoint,
         )
-        from pymrecon.search.genes import truth_outside_bounds
-        from pymrecon.search.problem import ReconstructionProblem
-        from pymrecon.search.reconstruct import reconstruct, settings_from_scenario
+        from pymrecon.reconstruction import reconstruct, settings_from_scenario
 
     settings = settings_from_scenario(
         scenario,
@@ -705,11 +706,11 @@ def _check_scenario_copy(result: dict[str, Any], result_path: Path, copy: Path) 
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
+    from pymrecon.inference.genes import GeneSpace
     from pymrecon.io.results import SCENARIO_COPY
     from pymrecon.io.scenario_file import load_scenario
     from pymrecon.plot.report import render_motion
     from pymrecon.plot.video import progress_bar
-    from pymrecon.search.genes import GeneSpace
 
     source = Path(args.path)
     size = _parse_size(args.size)
@@ -757,7 +758,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         out = _render_target(args.out, Path(source.stem), args.gif)
         title = f"{scenario.name or source.stem}: from [pre_impact]"
         state_field, state_source = "pre_impact", scenario.source
-    from pymrecon.crash import collide
+    from pymrecon.physics.crash import collide
 
     crash = collide(scenario.vehicles, pre, impact)
     if not crash.feasible:
@@ -784,7 +785,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _default_workers() -> int:
-    from pymrecon.search.workers import available_cores
+    from pymrecon.parallel.workers import available_cores
 
     return available_cores()
 
@@ -968,7 +969,7 @@ def _main(argv: Sequence[str] | None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "write_evidence", None) == "":
         args.write_evidence = args.scenario
-    from pymrecon.search.workers import WorkerError
+    from pymrecon.parallel.workers import WorkerError
 
     logging.basicConfig(format="pymrecon: %(message)s", level=logging.WARNING)
     for handler in logging.getLogger().handlers:

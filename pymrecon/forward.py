@@ -10,9 +10,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pymrecon.core.frames import local_to_global
-from pymrecon.crash import Crash, collide
 from pymrecon.errors import InputError
-from pymrecon.scenario import (
+from pymrecon.model.scenario import (
     GENE_LIMITS,
     STIFFNESS_GENES,
     VEHICLE_KEYS,
@@ -23,8 +22,9 @@ from pymrecon.scenario import (
     Scene,
     SimulationSettings,
 )
-from pymrecon.simulation import BodyStart, MotionResult, simulate_motion
-from pymrecon.vehicle import Vehicle
+from pymrecon.model.vehicle import Vehicle
+from pymrecon.motion.pymunk.engine import BodyStart, MotionResult, simulate_motion
+from pymrecon.physics.crash import Crash, collide
 
 Vec = NDArray[np.float64]
 

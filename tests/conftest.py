@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from pymrecon.vehicle import Vehicle
+from pymrecon.model.vehicle import Vehicle
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ROOT / "scenarios"

@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pymrecon.batch import simulate_many
-from pymrecon.crash import collide
+from pymrecon.algorithms.ga import SearchSettings
 from pymrecon.forward import body_starts
+from pymrecon.inference.problem import PENALTY_MM, ReconstructionProblem
 from pymrecon.io.scenario_file import load_scenario
-from pymrecon.search.ga import SearchSettings
-from pymrecon.search.problem import PENALTY_MM, ReconstructionProblem
-from pymrecon.search.reconstruct import reconstruct
-from pymrecon.simulation import simulate_motion
+from pymrecon.motion.pymunk.batched import simulate_many
+from pymrecon.motion.pymunk.engine import simulate_motion
+from pymrecon.physics.crash import collide
+from pymrecon.reconstruction import reconstruct
 
 from .conftest import SCENARIOS
 
@@ -128,7 +128,7 @@ def test_grouping_changes_results_by_rounding_only():
 def test_shapes_joining_only_when_near_loses_no_contact(monkeypatch):
     """Shapes enter Pymunk's collision detection only while a pair is near; with them in
     all the time (after the crash contact is released) every motion is the same."""
-    import pymrecon.simulation as simulation
+    import pymrecon.motion.pymunk.engine as simulation
 
     scenario, problem, vectors = random_candidates("oblique_rear", 30, seed=11, spread=0.05)
     runs = {}
@@ -156,10 +156,10 @@ def test_shapes_joining_only_when_near_loses_no_contact(monkeypatch):
 
 
 def test_direct_chipmunk_calls_and_the_compiled_loop_step_exactly_like_pymunk(monkeypatch):
-    """The steppers' direct Chipmunk calls (pymrecon.simulation.DirectChipmunk), in Python
+    """The steppers' direct Chipmunk calls (pymrecon.motion.pymunk.engine.DirectChipmunk), in Python
     or in the compiled loop (kernel.run_steps), give bit for bit the motions of
     pymunk.batch and Space.step, later contacts included."""
-    import pymrecon.simulation as simulation
+    import pymrecon.motion.pymunk.engine as simulation
 
     # this Pymunk passed the probes: the fast paths are the ones under test
     assert simulation.DIRECT and simulation.COMPILED_LOOP

@@ -15,13 +15,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from pymrecon.algorithms.ga import SearchSettings
 from pymrecon.cli import main
 from pymrecon.errors import InputError
 from pymrecon.io.checkpoint import CHECKPOINT_NAME, fingerprint, read_checkpoint, write_checkpoint
 from pymrecon.io.scenario_file import load_scenario
-from pymrecon.scenario import Bound
-from pymrecon.search.ga import SearchSettings
-from pymrecon.search.reconstruct import reconstruct
+from pymrecon.model.scenario import Bound
+from pymrecon.reconstruction import reconstruct
 
 from .conftest import SCENARIOS
 

@@ -115,8 +115,8 @@ def test_pdof_offset_is_measured_from_the_damaged_face_and_capped(pdof, face, al
 def test_energy_and_force_balance_hold_on_the_synthetic_cases(name):
     """The cases were built with known stiffness: with it, the crush energy of both
     vehicles is the energy the true impact dissipates and their peak forces are equal."""
-    from pymrecon.search.problem import ReconstructionProblem
-    from pymrecon.severity import crush_of
+    from pymrecon.inference.problem import ReconstructionProblem
+    from pymrecon.physics.severity import crush_of
     from tools.make_crush_case import FRONT, REAR, SIDE
 
     scenario = crush_case(name)
@@ -142,8 +142,8 @@ def test_energy_and_force_balance_hold_on_the_synthetic_cases(name):
 
 
 def test_a_wrong_stiffness_breaks_the_energy_balance_by_what_the_formula_says():
-    from pymrecon.search.problem import ReconstructionProblem
-    from pymrecon.severity import crush_of
+    from pymrecon.inference.problem import ReconstructionProblem
+    from pymrecon.physics.severity import crush_of
 
     scenario = crush_case()
     crash = simulate(scenario).crash
@@ -161,10 +161,10 @@ def test_a_wrong_stiffness_breaks_the_energy_balance_by_what_the_formula_says():
 def test_identification_recovers_both_stiffness_coefficients_of_a_vehicle(vehicle):
     """With the kinematics known, the crush energy and the force balance fix a vehicle's
     A and B (two equations, two unknowns)."""
-    from pymrecon.scenario import Bound, SearchSpace
-    from pymrecon.search.ga import SearchSettings
-    from pymrecon.search.genes import physical_values
-    from pymrecon.search.reconstruct import reconstruct
+    from pymrecon.algorithms.ga import SearchSettings
+    from pymrecon.inference.genes import physical_values
+    from pymrecon.model.scenario import Bound, SearchSpace
+    from pymrecon.reconstruction import reconstruct
     from tools.make_crush_case import FRONT, SIDE
 
     scenario = crush_case("oblique_lateral_stiffness")
@@ -199,7 +199,7 @@ def test_identification_recovers_both_stiffness_coefficients_of_a_vehicle(vehicl
 
 def test_a_stiffness_neither_given_nor_searched_is_an_input_error():
     from pymrecon.errors import InputError
-    from pymrecon.search.genes import GeneSpace
+    from pymrecon.inference.genes import GeneSpace
 
     scenario = crush_case()
     unknown = dataclasses.replace(scenario.crush[0], stiffness_a_npm=None)

@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pymrecon.core import kernel, tyres
-from pymrecon.scenario import Scene
-from pymrecon.simulation import BodyStart, MotionConstants
+from pymrecon.model.scenario import Scene
+from pymrecon.motion.pymunk.engine import BodyStart, MotionConstants
 
 from .conftest import make_car
 

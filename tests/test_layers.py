@@ -14,10 +14,14 @@ from .conftest import ROOT
 
 CASES = [
     (
-        "pymrecon.core.impact, pymrecon.core.tyres, pymrecon.crash, pymrecon.scenario",
+        "pymrecon.core.impact, pymrecon.core.tyres, pymrecon.physics.crash, "
+        "pymrecon.model.scenario",
         {"pymunk", "deap", "matplotlib"},
     ),
-    ("pymrecon.simulation, pymrecon.forward, pymrecon.io.scenario_file", {"deap", "matplotlib"}),
+    (
+        "pymrecon.motion.pymunk.engine, pymrecon.forward, pymrecon.io.scenario_file",
+        {"deap", "matplotlib"},
+    ),
 ]
 
 

@@ -12,14 +12,14 @@ import numpy as np
 import pymunk.batch
 import pytest
 
-import pymrecon.batch
-import pymrecon.simulation as simulation
-from pymrecon.batch import simulate_many
-from pymrecon.crash import collide
+import pymrecon.motion.pymunk.batched
+import pymrecon.motion.pymunk.engine as simulation
 from pymrecon.forward import body_starts
+from pymrecon.inference.problem import ReconstructionProblem
 from pymrecon.io.scenario_file import load_scenario
-from pymrecon.search.problem import ReconstructionProblem
-from pymrecon.simulation import Stepper, simulate_motion, space_order
+from pymrecon.motion.pymunk.batched import simulate_many
+from pymrecon.motion.pymunk.engine import Stepper, simulate_motion, space_order
+from pymrecon.physics.crash import collide
 
 from .conftest import SCENARIOS
 
@@ -69,7 +69,7 @@ def test_one_stepper_a_batch_however_many_candidates_finish(lateral, monkeypatch
             built.append(1)
             super().__init__(*args, **kwargs)
 
-    monkeypatch.setattr(pymrecon.batch, "Stepper", Counted)
+    monkeypatch.setattr(pymrecon.motion.pymunk.batched, "Stepper", Counted)
     rests = run_batch(scenario, candidates)
     assert len({r.end_time_s for r in rests}) > 50  # candidates left at many steps
     assert len(built) == 1
@@ -135,6 +135,6 @@ def test_leaving_bodies_keep_every_row_in_chipmunk_order(lateral, monkeypatch, m
             checked.append(self.live)
 
     monkeypatch.setattr(simulation, "REMOVAL_MIRRORED", mirrored)
-    monkeypatch.setattr(pymrecon.batch, "Stepper", Checked)
+    monkeypatch.setattr(pymrecon.motion.pymunk.batched, "Stepper", Checked)
     assert problem.evaluate_many(vectors) == expected
     assert len(checked) > 20

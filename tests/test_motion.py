@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 from pymrecon.core.frames import rotate
 from pymrecon.forward import simulate
 from pymrecon.io.scenario_file import load_scenario
-from pymrecon.scenario import PreImpact, Scene, SimulationSettings, VehicleState
-from pymrecon.simulation import BodyStart, simulate_motion
+from pymrecon.model.scenario import PreImpact, Scene, SimulationSettings, VehicleState
+from pymrecon.motion.pymunk.engine import BodyStart, simulate_motion
 
 from .conftest import SCENARIOS, make_car
 

@@ -10,11 +10,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from pymrecon.algorithms.ga import SearchSettings
 from pymrecon.core.rigid_fit import best_rigid_fit, fitted_squared_error, rotate
+from pymrecon.inference.problem import PENALTY_MM, ReconstructionProblem
 from pymrecon.io.scenario_file import load_scenario
-from pymrecon.search.ga import SearchSettings
-from pymrecon.search.problem import PENALTY_MM, ReconstructionProblem
-from pymrecon.search.reconstruct import reconstruct
+from pymrecon.reconstruction import reconstruct
 
 from .conftest import SCENARIOS
 

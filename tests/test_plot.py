@@ -20,6 +20,7 @@ from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
 from pymrecon.forward import simulate
 from pymrecon.io.scenario_file import load_scenario
+from pymrecon.model.scenario import RestEvidence
 from pymrecon.plot.drawing import (
     NAMED_COLOURS,
     body_polygon,
@@ -36,7 +37,6 @@ from pymrecon.plot.video import (
     progress_bar,
     render_video,
 )
-from pymrecon.scenario import RestEvidence
 
 from .conftest import SCENARIOS
 

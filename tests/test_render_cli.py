@@ -12,8 +12,8 @@ import imageio_ffmpeg
 import pytest
 
 from pymrecon.cli import main
+from pymrecon.inference.genes import GeneSpace
 from pymrecon.io.scenario_file import load_scenario
-from pymrecon.search.genes import GeneSpace
 
 from .conftest import SCENARIOS
 

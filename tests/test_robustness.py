@@ -18,14 +18,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from pymrecon.algorithms.ga import SearchSettings
 from pymrecon.core.impact import ImpactStatus, solve_impact
 from pymrecon.errors import InputError
+from pymrecon.inference.problem import PENALTY_MM, ReconstructionProblem
 from pymrecon.io.checkpoint import CHECKPOINT_NAME
 from pymrecon.io.results import EXECUTION_KEY
 from pymrecon.io.scenario_file import load_scenario, scenario_from_dict
-from pymrecon.search.ga import SearchSettings
-from pymrecon.search.problem import PENALTY_MM, ReconstructionProblem
-from pymrecon.search.reconstruct import reconstruct
+from pymrecon.reconstruction import reconstruct
 
 from .conftest import SCENARIOS
 

@@ -17,15 +17,15 @@ from pathlib import Path
 import pytest
 
 from pymrecon import cli
+from pymrecon.algorithms.ga import SearchSettings
 from pymrecon.errors import InputError
+from pymrecon.inference.genes import GeneSpace, genes_at_bounds
 from pymrecon.io import atomic, rundir
 from pymrecon.io.checkpoint import CHECKPOINT_NAME
 from pymrecon.io.scenario_file import load_scenario
-from pymrecon.search import resources
-from pymrecon.search.ga import SearchSettings
-from pymrecon.search.genes import GeneSpace, genes_at_bounds
-from pymrecon.search.reconstruct import reconstruct
-from pymrecon.search.workers import MAX_SPACE_CANDIDATES, spaces_for, usable_workers
+from pymrecon.parallel import resources
+from pymrecon.parallel.workers import MAX_SPACE_CANDIDATES, spaces_for, usable_workers
+from pymrecon.reconstruction import reconstruct
 
 from .conftest import SCENARIOS
 from .test_robustness import cli as spawn

@@ -21,7 +21,7 @@ from pymrecon.io.scenario_file import (
     scenario_to_toml,
     write_evidence,
 )
-from pymrecon.scenario import Bound, SearchSpace
+from pymrecon.model.scenario import Bound, SearchSpace
 
 from .conftest import SCENARIOS
 

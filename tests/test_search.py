@@ -14,15 +14,15 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from pymrecon.algorithms.ga import SearchSettings
+from pymrecon.algorithms.operators import crossover_blend_bounded, mutate_gaussian_bounded, reflect
 from pymrecon.errors import InputError
+from pymrecon.inference.genes import GeneSpace, physical_values
+from pymrecon.inference.problem import PENALTY_MM, ReconstructionProblem
 from pymrecon.io.results import EXECUTION_KEY, read_logbook_csv
 from pymrecon.io.scenario_file import SEARCH_SETTINGS, load_scenario
-from pymrecon.scenario import Bound, SearchSpace
-from pymrecon.search.ga import SearchSettings
-from pymrecon.search.genes import GeneSpace, physical_values
-from pymrecon.search.operators import crossover_blend_bounded, mutate_gaussian_bounded, reflect
-from pymrecon.search.problem import PENALTY_MM, ReconstructionProblem
-from pymrecon.search.reconstruct import reconstruct
+from pymrecon.model.scenario import Bound, SearchSpace
+from pymrecon.reconstruction import reconstruct
 
 from .conftest import SCENARIOS
 
@@ -287,7 +287,7 @@ def test_rank_sus_selection_gives_each_rank_its_expected_share():
     """Stochastic universal sampling: every rank gets floor or ceil of its expected count."""
     import math as _math
 
-    from pymrecon.search.ga import Individual, select_rank_sus
+    from pymrecon.algorithms.ga import Individual, select_rank_sus
 
     population = []
     for i, f in enumerate([5.0, 1.0, 3.0, 2.0, 4.0, 6.0]):
@@ -311,7 +311,7 @@ def _fake_fitness(vectors):
 
 
 def test_repair_evaluates_only_physical_candidates_inside_the_bounds():
-    from pymrecon.search.ga import run_ga
+    from pymrecon.algorithms.ga import run_ga
 
     problem = ReconstructionProblem.from_scenario(lateral())
     space = problem.space
@@ -342,7 +342,7 @@ def test_repair_evaluates_only_physical_candidates_inside_the_bounds():
 
 
 def test_resume_with_repair_continues_as_the_uninterrupted_run():
-    from pymrecon.search.ga import run_ga
+    from pymrecon.algorithms.ga import run_ga
 
     problem = ReconstructionProblem.from_scenario(lateral())
     settings = SearchSettings(population=20, generations=3, elite=2, repair_tries=20)

@@ -19,14 +19,14 @@ from pymrecon.cli import main
 from pymrecon.errors import InputError
 from pymrecon.io.export import dumps_strict
 from pymrecon.io.scenario_file import load_scenario, scenario_from_dict
-from pymrecon.scenario import (
+from pymrecon.model.scenario import (
     Bound,
     CrushEvidence,
     RestEvidence,
     SearchSpace,
     VehicleState,
 )
-from pymrecon.vehicle import Vehicle
+from pymrecon.model.vehicle import Vehicle
 
 from .conftest import SCENARIOS
 from .test_scenario_file import set_path

@@ -26,10 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
+from pymrecon.algorithms.ga import SearchSettings, run_ga
+from pymrecon.inference.problem import PENALTY_MM, ReconstructionProblem
 from pymrecon.io.scenario_file import load_scenario
-from pymrecon.search.ga import SearchSettings, run_ga
-from pymrecon.search.problem import PENALTY_MM, ReconstructionProblem
-from pymrecon.search.reconstruct import chunked_evaluator, settings_from_scenario
+from pymrecon.reconstruction import chunked_evaluator, settings_from_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 

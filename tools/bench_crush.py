@@ -22,8 +22,8 @@ from pathlib import Path
 from make_crush_case import SIDE  # tools/, the directory of this script
 
 from pymrecon.io.scenario_file import load_scenario
-from pymrecon.search.reconstruct import reconstruct, settings_from_scenario
-from pymrecon.severity import crush_of
+from pymrecon.physics.severity import crush_of
+from pymrecon.reconstruction import reconstruct, settings_from_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 TRUE_STIFFNESS_B = dict(zip(("B.stiffness_a_npm", "B.stiffness_b_npm2"), SIDE, strict=True))

@@ -17,7 +17,7 @@ so every size does the same steps and only the overhead per space differs. The s
 timed in turn (this process's CPU time), ``--repeats`` rounds, and each keeps its best
 round (the machine is shared: the ratios, measured side by side, are the figures to read).
 Target: 2000 within 10 % of 100. A search never puts more than
-``pymrecon.search.workers.MAX_SPACE_CANDIDATES`` candidates in one space.
+``pymrecon.parallel.workers.MAX_SPACE_CANDIDATES`` candidates in one space.
 
 Estimate: the peak RSS of a real reconstruction (population 20000, 3 generations, one
 process) against the memory the CLI estimates before it starts (it must not be less).
@@ -33,12 +33,12 @@ from pathlib import Path
 
 import numpy as np
 
-from pymrecon.batch import simulate_many
-from pymrecon.crash import collide
 from pymrecon.forward import body_starts
+from pymrecon.inference.problem import ReconstructionProblem
 from pymrecon.io.scenario_file import load_scenario
-from pymrecon.search.problem import ReconstructionProblem
-from pymrecon.search.workers import MAX_SPACE_CANDIDATES
+from pymrecon.motion.pymunk.batched import simulate_many
+from pymrecon.parallel.workers import MAX_SPACE_CANDIDATES
+from pymrecon.physics.crash import collide
 
 ROOT = Path(__file__).resolve().parent.parent
 SIZES = (50, 100, 500, 2000)
@@ -137,7 +137,7 @@ def estimate(scenario_path: str, population: int) -> None:
     import sys
     import tempfile
 
-    from pymrecon.search.resources import estimate_memory_bytes
+    from pymrecon.parallel.resources import estimate_memory_bytes
 
     generations = 3
     with tempfile.TemporaryDirectory() as tmp:

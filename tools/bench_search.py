@@ -20,10 +20,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from pymrecon.algorithms.ga import SearchSettings
+from pymrecon.inference.problem import PENALTY_MM
 from pymrecon.io.scenario_file import load_scenario
-from pymrecon.search.ga import SearchSettings
-from pymrecon.search.problem import PENALTY_MM
-from pymrecon.search.reconstruct import reconstruct, settings_from_scenario
+from pymrecon.reconstruction import reconstruct, settings_from_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 

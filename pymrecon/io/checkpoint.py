@@ -23,11 +23,11 @@ import numpy as np
 from deap import cma
 
 from pymrecon import __version__
+from pymrecon.algorithms.ga import LOGBOOK_COLUMNS
 from pymrecon.errors import InputError
+from pymrecon.inference.genes import GeneSpace
 from pymrecon.io.atomic import write_text_atomic
-from pymrecon.scenario import Scenario
-from pymrecon.search.ga import LOGBOOK_COLUMNS
-from pymrecon.search.genes import GeneSpace
+from pymrecon.model.scenario import Scenario
 
 FORMAT = "pymrecon-checkpoint"
 #: 2: the fingerprint is a table (scenario hash, settings, genes); 1 was one hash (still read).

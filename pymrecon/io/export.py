@@ -15,13 +15,13 @@ import numpy as np
 
 from pymrecon import __version__
 from pymrecon.core.crush import energy_equivalent_speed_mps, principal_direction_of_force
-from pymrecon.crash import Crash
 from pymrecon.errors import InputError
 from pymrecon.forward import ForwardResult
 from pymrecon.io import jsontext
 from pymrecon.io.atomic import write_text_atomic
-from pymrecon.scenario import VEHICLE_KEYS, Scenario
-from pymrecon.severity import crush_of
+from pymrecon.model.scenario import VEHICLE_KEYS, Scenario
+from pymrecon.physics.crash import Crash
+from pymrecon.physics.severity import crush_of
 from pymrecon.units import mps_to_kmh, rad_to_deg, wrap_deg
 
 

@@ -9,20 +9,18 @@ import platform
 from dataclasses import replace
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from pymrecon import __version__
+from pymrecon.algorithms.ga import LOGBOOK_COLUMNS
 from pymrecon.errors import InputError
+from pymrecon.inference.genes import physical_values, unit_of
+from pymrecon.inference.result import ReconstructionResult, Solution, scenario_with_solution
 from pymrecon.io import jsontext
 from pymrecon.io.atomic import write_bytes_atomic, write_text_atomic
 from pymrecon.io.export import forward_to_dict
-from pymrecon.scenario import VEHICLE_KEYS, Scenario
-from pymrecon.search.ga import LOGBOOK_COLUMNS
-from pymrecon.search.genes import physical_values, unit_of
+from pymrecon.model.scenario import VEHICLE_KEYS, Scenario
 from pymrecon.units import wrap_deg
-
-if TYPE_CHECKING:
-    from pymrecon.search.result import ReconstructionResult, Solution
 
 #: Keys of result.json that change from run to run of the same seed (timings, machine).
 EXECUTION_KEY = "execution"
@@ -82,8 +80,6 @@ def solution_summary(solution: Solution, space_names: tuple[str, ...]) -> dict[s
 
 def result_to_dict(result: ReconstructionResult) -> dict[str, Any]:
     """Everything result.json holds."""
-    from pymrecon.search.reconstruct import scenario_with_solution
-
     best = result.best
     scenario = scenario_with_solution(result.scenario, best)
     solution = forward_to_dict(scenario, best.forward, stiffness=best.values)

@@ -21,7 +21,7 @@ from pymrecon.core.frames import local_to_global
 from pymrecon.core.outline import FACES
 from pymrecon.errors import InputError
 from pymrecon.io.atomic import write_text_atomic
-from pymrecon.scenario import (
+from pymrecon.model.scenario import (
     ANGLE_MAX_DEG,
     GLOBAL_GENES,
     SEARCH_SETTINGS,
@@ -38,8 +38,8 @@ from pymrecon.scenario import (
     SimulationSettings,
     VehicleState,
 )
+from pymrecon.model.vehicle import Vehicle, check_range
 from pymrecon.units import deg_to_rad
-from pymrecon.vehicle import Vehicle, check_range
 
 _MISSING = object()
 
@@ -472,7 +472,7 @@ def _search(t: _Table, vehicles: tuple[Vehicle, ...]) -> SearchSpace:
                 settings[key] = t.boolean(key)
             else:
                 settings[key] = t.integer(key) if kind is int else t.number(key)
-    from pymrecon.search.ga import SearchSettings  # the settings' own ranges, checked now
+    from pymrecon.model.settings import SearchSettings  # the settings' own ranges, checked now
 
     try:
         SearchSettings(**settings)

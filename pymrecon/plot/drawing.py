@@ -14,8 +14,8 @@ from matplotlib.colors import to_hex, to_rgb
 from numpy.typing import NDArray
 
 from pymrecon.core.frames import local_to_global
-from pymrecon.scenario import VEHICLE_KEYS, RestEvidence
-from pymrecon.vehicle import Vehicle
+from pymrecon.model.scenario import VEHICLE_KEYS, RestEvidence
+from pymrecon.model.vehicle import Vehicle
 
 Vec = NDArray[np.float64]
 

@@ -16,9 +16,11 @@ from matplotlib.patches import FancyArrowPatch, Polygon
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
 from pymrecon.core.crush import energy_equivalent_speed_mps, principal_direction_of_force
-from pymrecon.crash import Crash
 from pymrecon.forward import ForwardResult
 from pymrecon.io.atomic import write_bytes_atomic
+from pymrecon.model.scenario import VEHICLE_KEYS, RestEvidence, Scenario
+from pymrecon.physics.crash import Crash
+from pymrecon.physics.severity import crush_of
 from pymrecon.plot.drawing import (
     COLOURS,
     WHEEL_COLOUR,
@@ -31,8 +33,6 @@ from pymrecon.plot.drawing import (
     vehicle_label,
     wheel_polygons,
 )
-from pymrecon.scenario import VEHICLE_KEYS, RestEvidence, Scenario
-from pymrecon.severity import crush_of
 from pymrecon.units import mps_to_kmh
 
 

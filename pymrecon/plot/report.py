@@ -8,12 +8,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from pymrecon.forward import ForwardResult, run_forward
+from pymrecon.model.scenario import FRAME_RATE_RANGE_HZ, ImpactModel, PreImpact, Scenario
 from pymrecon.plot.figures import convergence_figure, rest_overlay_figure, save_figure
 from pymrecon.plot.video import MotionRenderer, render_video
-from pymrecon.scenario import FRAME_RATE_RANGE_HZ, ImpactModel, PreImpact, Scenario
 
 if TYPE_CHECKING:
-    from pymrecon.search.result import ReconstructionResult
+    from pymrecon.inference.result import ReconstructionResult
 
 
 def write_reconstruction_figures(result: ReconstructionResult, directory: str | Path) -> list[Path]:

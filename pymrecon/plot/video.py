@@ -27,6 +27,7 @@ from matplotlib.patches import Polygon
 from numpy.typing import NDArray
 
 from pymrecon.forward import ForwardResult
+from pymrecon.model.scenario import VEHICLE_KEYS, RestEvidence, Scenario
 from pymrecon.plot.drawing import (
     WHEEL_COLOUR,
     body_polygon,
@@ -36,7 +37,6 @@ from pymrecon.plot.drawing import (
     vehicle_label,
     wheel_polygons,
 )
-from pymrecon.scenario import VEHICLE_KEYS, RestEvidence, Scenario
 from pymrecon.units import mps_to_kmh
 
 #: The video formats render_video writes, by file name suffix.

@@ -4,10 +4,10 @@ Each candidate's pair of vehicles is placed on its own cell of a grid far apart,
 shapes only collide with shapes of the same candidate (collision filters), so candidates
 never touch each other. Every step reads all bodies as ``pymunk.batch`` does, computes every
 wheel force and every pair's gap in the compiled kernel (pymrecon.core.kernel) and writes
-the forces back, all in compiled code (:meth:`pymrecon.simulation.Stepper.run`). A
+the forces back, all in compiled code (:meth:`pymrecon.motion.pymunk.engine.Stepper.run`). A
 candidate whose vehicles are both at rest leaves the space and the work, at a cost that
-does not grow with the candidates left (:meth:`pymrecon.simulation.Stepper.remove`).
-Results agree with :func:`pymrecon.simulation.simulate_motion` to rounding, and do not
+does not grow with the candidates left (:meth:`pymrecon.motion.pymunk.engine.Stepper.remove`).
+Results agree with :func:`pymrecon.motion.pymunk.engine.simulate_motion` to rounding, and do not
 depend on which other candidates share the space (tests/test_batch.py).
 """
 
@@ -21,8 +21,8 @@ import numpy as np
 import pymunk
 from numpy.typing import NDArray
 
-from pymrecon.scenario import Scene, SimulationSettings
-from pymrecon.simulation import (
+from pymrecon.model.scenario import Scene, SimulationSettings
+from pymrecon.motion.pymunk.engine import (
     BATCH_READ,
     BodyStart,
     MotionConstants,

@@ -8,22 +8,26 @@ from collections.abc import Callable
 from concurrent.futures import Executor
 from contextlib import ExitStack
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
+from pymrecon.algorithms.cmaes import refine_cmaes
+from pymrecon.algorithms.ga import NoPhysicalCandidate, SearchSettings, rows_of, run_ga
 from pymrecon.errors import InputError
-from pymrecon.scenario import Scenario
-from pymrecon.search.diagnose import explain_no_physical_impact
-from pymrecon.search.ga import NoPhysicalCandidate, SearchSettings, rows_of, run_ga
-from pymrecon.search.problem import PENALTY_MM, ReconstructionProblem
-from pymrecon.search.refine import refine_cmaes
-from pymrecon.search.result import ReconstructionResult, Solution
-from pymrecon.search.workers import (
+from pymrecon.inference.diagnose import explain_no_physical_impact
+from pymrecon.inference.problem import PENALTY_MM, ReconstructionProblem
+from pymrecon.inference.result import ReconstructionResult, Solution
+from pymrecon.io.results import result_to_dict, truth_error, write_results
+from pymrecon.model.scenario import Scenario
+from pymrecon.parallel.workers import (
     WorkerError,
     WorkerPool,
     spaces_for,
     split,
     usable_workers,
 )
+from pymrecon.plot.figures import convergence_figure, rest_overlay_figure
+from pymrecon.plot.report import render_motion, write_reconstruction_figures
 
 __all__ = [
     "BatchProgress",
@@ -89,7 +93,7 @@ def chunked_evaluator(
 ) -> Any:
     """Score candidates in consecutive chunks, each simulated in a Pymunk space of its
     own, on the executor's workers (or here, when there is none): ``chunks`` of them, more
-    for batches above :data:`pymrecon.search.workers.MAX_SPACE_CANDIDATES` per space. The
+    for batches above :data:`pymrecon.parallel.workers.MAX_SPACE_CANDIDATES` per space. The
     chunks depend on the batch and ``chunks`` only, so the results do not depend on the
     executor or its workers. ``progress`` hears of each chunk done. Returns an
     :data:`EvaluateMany`, or with ``placed`` an :data:`EvaluateMoved` (the candidates moved
@@ -130,7 +134,7 @@ def reconstruct(
     resume: dict[str, Any] | None = None,
     should_stop: Callable[[], bool] | None = None,
     batch_progress: BatchProgress | None = None,
-) -> ReconstructionResult:
+) -> Reconstruction:
     """Search the pre-impact state whose simulated rest positions match the evidence:
     the GA, then (``settings.refine_evaluations`` > 0) a CMA-ES refinement of its best.
 
@@ -249,7 +253,7 @@ def reconstruct(
             if refined.best_fitness < best_fitness:
                 vectors = [refined.best_vector, *vectors[: settings.hall_of_fame_size - 1]]
     solutions = tuple(_solution(problem, v) for v in vectors)
-    return ReconstructionResult(
+    return Reconstruction(
         scenario=scenario,
         space=problem.space,
         settings=settings,
@@ -277,6 +281,42 @@ def _solution(problem: ReconstructionProblem, vector: list[float]) -> Solution:
     )
 
 
-def scenario_with_solution(scenario: Scenario, solution: Solution) -> Scenario:
-    """The scenario with a solution's impact coefficients (for reporting it)."""
-    return replace(scenario, impact=solution.impact)
+class Reconstruction(ReconstructionResult):
+    """A :class:`ReconstructionResult` (plain data) with its export and figures as methods:
+    pymrecon.io.results writes it, pymrecon.plot draws it."""
+
+    def to_dict(self) -> dict[str, Any]:
+        return result_to_dict(self)
+
+    def truth_error(self) -> dict[str, Any] | None:
+        return truth_error(self)
+
+    def write(self, directory: str | Path, figures: bool = True) -> list[Path]:
+        """result.json, logbook.csv, logbook.json, hall_of_fame.json, a copy of the scenario
+        file and (``figures``) convergence.png and rest_overlay.png in ``directory``."""
+        paths = write_results(self, directory)
+        if figures:
+            paths += self.save_figures(directory)
+        return paths
+
+    # Figures: drawn by pymrecon.plot (matplotlib is imported only when asked for).
+    def plot_convergence(self) -> Any:
+        """Best and mean fitness per generation (a matplotlib Figure)."""
+        return convergence_figure(self.logbook, self.settings.threshold_mm)
+
+    def plot_rest_overlay(self) -> Any:
+        """Impact configuration, paths and measured vs simulated rest outlines (a Figure)."""
+        return rest_overlay_figure(
+            replace(self.scenario, impact=self.best.impact),
+            self.best.forward,
+            stiffness=self.best.values,
+        )
+
+    def save_figures(self, directory: str | Path) -> list[Path]:
+        return write_reconstruction_figures(self, directory)
+
+    def render_video(self, path: str | Path, **options: Any) -> int:
+        """MP4 (or GIF, ``gif=True``) of the best solution's motion; see plot.report."""
+        return render_motion(
+            self.scenario, self.best.forward.pre_impact, self.best.impact, path, **options
+        )

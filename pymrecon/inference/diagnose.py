@@ -16,9 +16,9 @@ from dataclasses import replace
 import numpy as np
 
 from pymrecon.core.impact import IMPACT_STATUS_TEXT, ImpactStatus
-from pymrecon.crash import collide_many
-from pymrecon.scenario import Scenario
-from pymrecon.search.genes import Gene, GeneSpace, _toml_name
+from pymrecon.inference.genes import Gene, GeneSpace, _toml_name
+from pymrecon.model.scenario import Scenario
+from pymrecon.physics.crash import collide_many
 
 #: The whole physical range of each quantity that decides whether an impact is physical
 #: (the collision place does not: moving it moves the whole crash; nor does stiffness).

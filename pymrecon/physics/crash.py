@@ -18,9 +18,9 @@ from numpy.typing import NDArray
 
 from pymrecon.core.frames import rotate
 from pymrecon.core.impact import IMPACT_STATUS_TEXT, ImpactSolution, ImpactStatus, solve_impact
-from pymrecon.scenario import ImpactModel, PreImpact
+from pymrecon.model.scenario import ImpactModel, PreImpact
+from pymrecon.model.vehicle import Vehicle
 from pymrecon.units import deg_to_rad, kmh_to_mps
-from pymrecon.vehicle import Vehicle
 
 Vec = NDArray[np.float64]
 

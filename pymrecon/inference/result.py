@@ -1,16 +1,16 @@
-"""The outcome of a reconstruction: data only; export lives in pymrecon.io.results."""
+"""The outcome of a reconstruction as plain data. Export is pymrecon.io.results, figures
+are pymrecon.plot; :class:`pymrecon.reconstruction.Reconstruction` adds both as methods."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from pathlib import Path
+from dataclasses import dataclass, replace
 from typing import Any
 
 from pymrecon.forward import ForwardResult
-from pymrecon.scenario import ImpactModel, Scenario
-from pymrecon.search.ga import SearchSettings
-from pymrecon.search.genes import GeneSpace, genes_at_bounds, truth_outside_bounds, unit_of
-from pymrecon.search.problem import PENALTY_MM
+from pymrecon.inference.genes import GeneSpace, genes_at_bounds, truth_outside_bounds, unit_of
+from pymrecon.inference.problem import PENALTY_MM
+from pymrecon.model.scenario import ImpactModel, Scenario
+from pymrecon.model.settings import SearchSettings
 
 
 @dataclass(frozen=True)
@@ -91,54 +91,7 @@ class ReconstructionResult:
         out += truth_outside_bounds(self.scenario, self.space)
         return out
 
-    def to_dict(self) -> dict[str, Any]:
-        from pymrecon.io.results import result_to_dict
 
-        return result_to_dict(self)
-
-    def truth_error(self) -> dict[str, Any] | None:
-        from pymrecon.io.results import truth_error
-
-        return truth_error(self)
-
-    def write(self, directory: str | Path, figures: bool = True) -> list[Path]:
-        """result.json, logbook.csv, logbook.json, hall_of_fame.json, a copy of the scenario
-        file and (``figures``) convergence.png and rest_overlay.png in ``directory``."""
-        from pymrecon.io.results import write_results
-
-        paths = write_results(self, directory)
-        if figures:
-            paths += self.save_figures(directory)
-        return paths
-
-    # Figures: drawn by pymrecon.plot (matplotlib is imported only when asked for).
-    def plot_convergence(self) -> Any:
-        """Best and mean fitness per generation (a matplotlib Figure)."""
-        from pymrecon.plot.figures import convergence_figure
-
-        return convergence_figure(self.logbook, self.settings.threshold_mm)
-
-    def plot_rest_overlay(self) -> Any:
-        """Impact configuration, paths and measured vs simulated rest outlines (a Figure)."""
-        from dataclasses import replace
-
-        from pymrecon.plot.figures import rest_overlay_figure
-
-        return rest_overlay_figure(
-            replace(self.scenario, impact=self.best.impact),
-            self.best.forward,
-            stiffness=self.best.values,
-        )
-
-    def save_figures(self, directory: str | Path) -> list[Path]:
-        from pymrecon.plot.report import write_reconstruction_figures
-
-        return write_reconstruction_figures(self, directory)
-
-    def render_video(self, path: str | Path, **options: Any) -> int:
-        """MP4 (or GIF, ``gif=True``) of the best solution's motion; see plot.report."""
-        from pymrecon.plot.report import render_motion
-
-        return render_motion(
-            self.scenario, self.best.forward.pre_impact, self.best.impact, path, **options
-        )
+def scenario_with_solution(scenario: Scenario, solution: Solution) -> Scenario:
+    """The scenario with a solution's impact coefficients (for reporting it)."""
+    return replace(scenario, impact=solution.impact)

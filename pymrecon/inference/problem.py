@@ -15,9 +15,7 @@ from functools import cached_property
 
 import numpy as np
 
-from pymrecon.batch import simulate_many
 from pymrecon.core.impact import ImpactStatus
-from pymrecon.crash import Crash, collide_many
 from pymrecon.errors import InputError
 from pymrecon.forward import (
     ForwardResult,
@@ -26,10 +24,12 @@ from pymrecon.forward import (
     rest_markers,
     run_forward,
 )
-from pymrecon.scenario import RestEvidence, Scenario
-from pymrecon.search.genes import GeneSpace
-from pymrecon.search.placement import Placement
-from pymrecon.severity import VehicleCrush, crush_of
+from pymrecon.inference.genes import GeneSpace
+from pymrecon.inference.placement import Placement
+from pymrecon.model.scenario import RestEvidence, Scenario
+from pymrecon.motion.pymunk.batched import simulate_many
+from pymrecon.physics.crash import Crash, collide_many
+from pymrecon.physics.severity import VehicleCrush, crush_of
 
 #: Fitness of a non-physical candidate, mm (10 km: worse than any rest error in a scene),
 #: times (1 + its violation).
@@ -160,7 +160,7 @@ class ReconstructionProblem:
     ) -> list[tuple[float, list[float]]]:
         """Like :meth:`evaluate_many`, each candidate first moved to the collision place
         and common heading turn, within the bounds, whose rest positions fit the evidence
-        best (see :mod:`pymrecon.search.placement`; no further simulation). Returns the
+        best (see :mod:`pymrecon.inference.placement`; no further simulation). Returns the
         fitness and the moved gene vector of each candidate."""
         return self._scored_many(vectors, placed=True)
 

@@ -17,9 +17,9 @@ from pymrecon.core.crush import (
     pdof_offset_rad,
     principal_direction_of_force,
 )
-from pymrecon.crash import Crash
 from pymrecon.errors import InputError
-from pymrecon.scenario import VEHICLE_KEYS, CrushEvidence
+from pymrecon.model.scenario import VEHICLE_KEYS, CrushEvidence
+from pymrecon.physics.crash import Crash
 
 
 @dataclass(frozen=True)

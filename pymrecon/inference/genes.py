@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pymrecon.errors import InputError
-from pymrecon.scenario import (
+from pymrecon.model.scenario import (
     VEHICLE_KEYS,
     Bound,
     ImpactModel,

@@ -2,7 +2,7 @@
 
 The main process keeps every evaluated candidate (the cache that makes a resumed run
 exact, and that goes into each checkpoint); each worker holds one Pymunk space of at most
-:data:`pymrecon.search.workers.MAX_SPACE_CANDIDATES` candidates. The per-item figures
+:data:`pymrecon.parallel.workers.MAX_SPACE_CANDIDATES` candidates. The per-item figures
 are measured (``python tools/bench_memory.py`` prints them) and rounded up.
 """
 
@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pymrecon.search.workers import MAX_SPACE_CANDIDATES, spaces_for
+from pymrecon.parallel.workers import MAX_SPACE_CANDIDATES, spaces_for
 
 MB = 1 << 20
 #: Resident memory of a process that has loaded pymrecon (numpy, numba, pymunk, deap;

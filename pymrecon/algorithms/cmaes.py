@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 from deap import cma
 
-from pymrecon.search.ga import EvaluateMany, Individual, population_stats
-from pymrecon.search.genes import GeneSpace
-from pymrecon.search.operators import reflect
+from pymrecon.algorithms.ga import EvaluateMany, Individual, population_stats
+from pymrecon.algorithms.operators import reflect
+from pymrecon.inference.genes import GeneSpace
 
 
 @dataclass(frozen=True)

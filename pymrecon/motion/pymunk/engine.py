@@ -26,8 +26,8 @@ import pymunk.batch as batch
 from numpy.typing import NDArray
 
 from pymrecon.core import kernel, tyres
-from pymrecon.scenario import Scene, SimulationSettings
-from pymrecon.vehicle import Vehicle
+from pymrecon.model.scenario import Scene, SimulationSettings
+from pymrecon.model.vehicle import Vehicle
 
 Vec = NDArray[np.float64]
 

@@ -13,7 +13,7 @@ from typing import Literal
 
 from pymrecon.core.outline import FACES
 from pymrecon.errors import InputError
-from pymrecon.vehicle import Vehicle, check_finite, check_range
+from pymrecon.model.vehicle import Vehicle, check_finite, check_range
 
 VEHICLE_KEYS = ("A", "B")
 
@@ -74,7 +74,7 @@ GENE_LIMITS: dict[str, tuple[float, float, str, str, bool]] = {
     "stiffness_a_npm": (0.0, STIFFNESS_A_MAX_NPM, "N/m", "the CRASH3 stiffness A", False),
     "stiffness_b_npm2": (0.0, STIFFNESS_B_MAX_NPM2, "N/m^2", "the CRASH3 stiffness B", True),
 }
-#: Search settings a scenario may give (the fields of pymrecon.search.ga.SearchSettings).
+#: Search settings a scenario may give (the fields of pymrecon.algorithms.ga.SearchSettings).
 SEARCH_SETTINGS: dict[str, type] = {
     "population": int,
     "generations": int,

@@ -18,8 +18,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pymrecon.core.rigid_fit import best_rigid_fit, rotate
-from pymrecon.scenario import VEHICLE_KEYS, RestEvidence
-from pymrecon.search.genes import GeneSpace
+from pymrecon.inference.genes import GeneSpace
+from pymrecon.model.scenario import VEHICLE_KEYS, RestEvidence
 
 HEADINGS = tuple(f"{k}.heading_deg" for k in VEHICLE_KEYS)
 
