@@ -23,6 +23,7 @@ _EXPORTS = {
     "load_scenario": "pymrecon.io.scenario_file",
     "ImpactModel": "pymrecon.model.scenario",
     "PreImpact": "pymrecon.model.scenario",
+    "FreeState": "pymrecon.model.scenario",
     "RestEvidence": "pymrecon.model.scenario",
     "Scenario": "pymrecon.model.scenario",
     "Scene": "pymrecon.model.scenario",
@@ -35,6 +36,7 @@ _EXPORTS = {
     "reconstruct": "pymrecon.reconstruction",
     "Reconstruction": "pymrecon.reconstruction",
     "ReconstructionResult": "pymrecon.inference.result",
+    "Evaluation": "pymrecon.inference.evaluation",
 }
 
 __all__ = ["__version__", *_EXPORTS]

@@ -35,32 +35,59 @@ def _format_simulation(data: dict[str, Any]) -> str:
 
     imp = data["impact"]
     lines = [f"Scenario: {data['scenario']}"]
+    pair = [k for k, v in data["vehicles"].items() if v.get("role", "primary impact") != "other"]
     lines.append(
-        f"Impact at ({imp['collision_place_m'][0]:.2f}, {imp['collision_place_m'][1]:.2f}) m, "
+        f"Impact{' of ' + ' and '.join(pair) if len(pair) < len(data['vehicles']) else ''} at "
+        f"({imp['collision_place_m'][0]:.2f}, {imp['collision_place_m'][1]:.2f}) m, "
         f"normal {deg(imp['normal_deg'])} deg, e = {imp['restitution']:g}, "
         f"lambda = {imp['impulse_ratio']:g}: closing {imp['closing_speed_kmh']:.1f} km/h, "
         f"energy dissipated {imp['energy_dissipated_kj']:.1f} kJ"
     )
     rows: list[tuple[str, ...]] = [("", *data["vehicles"].keys())]
 
-    def row(label: str, fn: Any) -> None:
-        rows.append((label, *(fn(v) for v in data["vehicles"].values())))
+    def row(label: str, fn: Any, key: str = "") -> None:
+        """A row of every vehicle that has ``key`` (its pre_impact, else the entry)."""
+        rows.append(
+            (
+                label,
+                *(
+                    fn(v) if not key or key in v.get("pre_impact", {}) or key in v else "-"
+                    for v in data["vehicles"].values()
+                ),
+            )
+        )
 
     row("name", lambda v: v["name"])
     row("pre-impact speed km/h", lambda v: f"{v['pre_impact']['speed_kmh']:.1f}")
     row("pre-impact heading deg", lambda v: deg(v["pre_impact"]["heading_deg"]))
+    others = [k for k, v in data["vehicles"].items() if v.get("role") == "other"]
+    if others:
+        row(
+            "pre-impact position m",
+            lambda v: "({:.2f}, {:.2f})".format(*v["pre_impact"]["position_m"]),
+            "position_m",
+        )
     row(
         "collided part",
         lambda v: (
             f"{v['pre_impact']['collided_part']['face']} "
             f"{v['pre_impact']['collided_part']['offset_m']:+.2f} m"
         ),
+        "collided_part",
     )
-    row("post-impact speed km/h", lambda v: f"{v['post_impact']['speed_kmh']:.1f}")
-    row("post-impact direction deg", lambda v: deg(v["post_impact"]["direction_deg"]))
-    row("post-impact yaw rate deg/s", lambda v: f"{v['post_impact']['yaw_rate_degps']:.1f}")
-    row("delta-V km/h", lambda v: f"{v['delta_v_kmh']:.1f}")
-    row("delta-V direction deg", lambda v: deg(v["delta_v_direction_deg"]))
+    row("post-impact speed km/h", lambda v: f"{v['post_impact']['speed_kmh']:.1f}", "post_impact")
+    row(
+        "post-impact direction deg",
+        lambda v: deg(v["post_impact"]["direction_deg"]),
+        "post_impact",
+    )
+    row(
+        "post-impact yaw rate deg/s",
+        lambda v: f"{v['post_impact']['yaw_rate_degps']:.1f}",
+        "post_impact",
+    )
+    row("delta-V km/h", lambda v: f"{v['delta_v_kmh']:.1f}", "delta_v_kmh")
+    row("delta-V direction deg", lambda v: deg(v["delta_v_direction_deg"]), "delta_v_kmh")
     row(
         "PDOF deg (clock)",
         lambda v: (
@@ -92,16 +119,22 @@ def _format_simulation(data: dict[str, Any]) -> str:
         )
     if "motion" in data:
         m = data["motion"]
+        hits = data.get("secondary_impacts", [])
         contacts = m["secondary_contact_times_s"]
         lines.append(
             f"Motion: {m['steps']} steps of {m['dt_s'] * 1000:g} ms, "
             f"ended at {m['end_time_s']:.2f} s"
             + (
                 f"; secondary contact at {', '.join(f'{t:.2f}' for t in contacts)} s"
-                if contacts
+                if contacts and not hits
                 else ""
             )
         )
+        for hit in hits:
+            lines.append(
+                f"Secondary impact at {hit['time_s']:.2f} s: {' and '.join(hit['vehicles'])}, "
+                f"impulse {hit['impulse_ns'] / 1000:.2f} kN s"
+            )
         if m["time_limit_reached"]:
             lines.append(
                 f"WARNING: time limit of {m['time_limit_s']:g} s reached before all "
@@ -118,8 +151,7 @@ def _format_simulation(data: dict[str, Any]) -> str:
     if "crush" in data:
         c = data["crush"]
         per = ", ".join(
-            f"{k} {c[k]['crush_energy_kj']:.1f} kJ (EES {c[k]['ees_kmh']:.1f} km/h)"
-            for k in ("A", "B")
+            f"{k} {c[k]['crush_energy_kj']:.1f} kJ (EES {c[k]['ees_kmh']:.1f} km/h)" for k in pair
         )
         lines.append(
             f"Crush energy: {per}; impact dissipates {c['impact_energy_kj']:.1f} kJ, "
@@ -130,7 +162,7 @@ def _format_simulation(data: dict[str, Any]) -> str:
             + "; ".join(
                 f"{k}: A = {c[k]['stiffness_a_npm']:.0f} N/m, B = {c[k]['stiffness_b_npm2']:.0f} "
                 f"N/m^2, force {c[k]['peak_force_kn']:.1f} kN"
-                for k in ("A", "B")
+                for k in pair
             )
             + f"; force difference {c['force_mismatch_kn']:+.1f} kN"
         )
@@ -241,7 +273,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             write_bytes_atomic(target, Path(args.scenario).read_bytes())
         write_evidence(
             target,
-            result.evidence(),
+            dict(zip(scenario.names, result.evidence(), strict=True)),
             note=f" from [pre_impact], dt = {scenario.simulation.dt_s:g} s",
             dt_s=scenario.simulation.dt_s if args.dt is not None else None,
         )
@@ -288,12 +320,17 @@ class _Progress:
         except (OSError, ValueError):  # stderr closed: the run goes on without progress
             self.alive = False
 
+    @staticmethod
+    def _mm(value: float | None, width: int, decimals: int) -> str:
+        """An objective in mm, or "-" where no candidate came to rest."""
+        return f"{value:>{width}.{decimals}f}" if value is not None else f"{'-':>{width}}"
+
     def __call__(self, entry: dict[str, Any]) -> None:
         gen, elapsed = entry["gen"], entry["elapsed_s"]
         if entry.get("phase") == "refine":
             text = (
-                f"refine {gen:>4}  best {entry['best']:>10.3f} mm  evals {entry['nevals']:>3}  "
-                f"{elapsed:6.1f} s"
+                f"refine {gen:>4}  best {self._mm(entry['best'], 10, 3)} mm  "
+                f"evals {entry['nevals']:>3}  {elapsed:6.1f} s"
             )
             now = time.monotonic()
             if self.tty:
@@ -312,10 +349,12 @@ class _Progress:
             recent = self.durations[-3:]
             left = sum(recent) / len(recent) * (self.generations - gen)
             left_text = f", GA at most about {left:.0f} s left" if left >= 1 else ""
+        moving = entry.get("time_limit", 0)
         self._write(
-            f"gen {gen:>3}/{self.generations}  best {entry['best']:>10.1f} mm  "
-            f"mean {entry['mean']:>10.1f} mm  not physical {entry['infeasible']:>3}  "
-            f"{elapsed:6.1f} s{left_text}"
+            f"gen {gen:>3}/{self.generations}  best {self._mm(entry['best'], 10, 1)} mm  "
+            f"mean {self._mm(entry['mean'], 10, 1)} mm  not physical {entry['infeasible']:>3}  "
+            + (f"moving at time limit {moving:>3}  " if moving else "")
+            + f"{elapsed:6.1f} s{left_text}"
         )
 
     def batch(self, done: int, total: int, what: str = "evaluating") -> None:
@@ -511,6 +550,7 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
     problem = ReconstructionProblem.from_scenario(scenario)  # the gene space and evidence
     with _say_if_slow(
         "compiling the simulation kernel (once after an install: a few seconds)",
+        after_s=3.0,  # a warm kernel takes a second or so on a busy machine
         quiet=args.quiet,
     ):
         _warm_up(problem)  # here, before the workers start: they inherit it compiled
@@ -760,7 +800,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         state_field, state_source = "pre_impact", scenario.source
     from pymrecon.physics.crash import collide
 
-    crash = collide(scenario.vehicles, pre, impact)
+    crash = collide(scenario.pair_vehicles, pre, impact)
     if not crash.feasible:
         raise InputError(state_field, f"the impact is not physical: {crash.reason}", state_source)
     frames = render_motion(

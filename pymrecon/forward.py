@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -14,62 +15,66 @@ from pymrecon.errors import InputError
 from pymrecon.model.scenario import (
     GENE_LIMITS,
     STIFFNESS_GENES,
-    VEHICLE_KEYS,
+    FreeState,
     ImpactModel,
     PreImpact,
     RestEvidence,
     Scenario,
-    Scene,
     SimulationSettings,
 )
 from pymrecon.model.vehicle import Vehicle
+from pymrecon.motion.pymunk.batched import simulate_many
 from pymrecon.motion.pymunk.engine import BodyStart, MotionResult, simulate_motion
-from pymrecon.physics.crash import Crash, collide
+from pymrecon.physics.crash import Crash, collide, collide_many
+from pymrecon.units import deg_to_rad, kmh_to_mps
 
 Vec = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
 class ForwardResult:
-    """Outcome of one pre-impact state. ``motion`` is None when the impact is not physical."""
+    """Outcome of one pre-impact state. ``motion`` is None when the impact is not physical.
+    Per-vehicle arrays are in the order of ``names`` (the scenario's vehicles)."""
 
     pre_impact: PreImpact
     crash: Crash
     motion: MotionResult | None
-    markers_rest_m: Vec | None  #: (2 vehicles, 2 markers, 2) simulated rest marker positions
+    markers_rest_m: Vec | None  #: (N vehicles, 2 markers, 2) simulated rest marker positions
+    names: tuple[str, ...] = ("A", "B")
 
     @property
     def feasible(self) -> bool:
         return self.crash.feasible
 
-    def rest_error_mm(self, evidence: tuple[RestEvidence, RestEvidence]) -> Vec:
+    def rest_error_mm(self, evidence: Sequence[RestEvidence]) -> Vec:
         """Per vehicle: root of the summed squared marker distances to the evidence, mm."""
         if self.markers_rest_m is None:
             raise ValueError("an infeasible impact has no rest positions")
         return marker_errors_mm(self.markers_rest_m, evidence)
 
-    def fitness_mm(self, evidence: tuple[RestEvidence, RestEvidence]) -> float:
+    def fitness_mm(self, evidence: Sequence[RestEvidence]) -> float:
         """The paper's evaluation function: sqrt of the sum of squared distances of the
-        four marker points (two per vehicle) to their measured rest positions, mm."""
+        marker points (two per vehicle) to their measured rest positions, mm."""
         return float(np.sqrt(np.sum(self.rest_error_mm(evidence) ** 2)))
 
-    def evidence(self) -> tuple[RestEvidence, RestEvidence]:
-        """The simulated rest positions written as evidence (how synthetic cases are built)."""
+    def evidence(self) -> tuple[RestEvidence, ...]:
+        """The simulated rest positions written as evidence (how synthetic cases are built),
+        in the order of ``names``."""
         if self.markers_rest_m is None:
             raise ValueError("an infeasible impact has no rest positions")
         m = self.markers_rest_m
-        return tuple(  # type: ignore[return-value]
+        return tuple(
             RestEvidence(
                 front_m=(float(m[i, 0, 0]), float(m[i, 0, 1])),
                 rear_m=(float(m[i, 1, 0]), float(m[i, 1, 1])),
             )
-            for i in range(2)
+            for i in range(len(m))
         )
 
 
-def rest_markers(vehicles: tuple[Vehicle, Vehicle], positions: Vec, headings: Vec) -> Vec:
-    """Global positions of both vehicles' marker points (..., 2 vehicles, 2 markers, 2)
-    from CM ``positions`` (..., 2, 2) and ``headings`` (..., 2)."""
+def rest_markers(vehicles: Sequence[Vehicle], positions: Vec, headings: Vec) -> Vec:
+    """Global positions of the vehicles' marker points (..., N vehicles, 2 markers, 2)
+    from CM ``positions`` (..., N, 2) and ``headings`` (..., N)."""
     positions = np.asarray(positions, dtype=float)
     headings = np.asarray(headings, dtype=float)
     return np.stack(
@@ -81,40 +86,115 @@ def rest_markers(vehicles: tuple[Vehicle, Vehicle], positions: Vec, headings: Ve
     )
 
 
-def marker_errors_mm(markers: Vec, evidence: tuple[RestEvidence, RestEvidence]) -> Vec:
+def marker_errors_mm(markers: Vec, evidence: Sequence[RestEvidence]) -> Vec:
     """Per vehicle: root of the summed squared marker distances to the evidence, mm."""
     measured = np.array([e.points() for e in evidence], dtype=float)
-    return 1000.0 * np.sqrt(np.sum((markers - measured) ** 2, axis=(1, 2)))
+    return 1000.0 * np.sqrt(np.sum((markers - measured) ** 2, axis=(-2, -1)))
 
 
 def body_starts(vehicles: tuple[Vehicle, Vehicle], crash: Crash) -> list[BodyStart]:
-    """Each vehicle's post-impact state, where its motion to rest begins."""
+    """The two vehicles of the primary impact just after it, where their motion begins."""
     return [
         BodyStart(v, c.position_m, c.heading_rad, c.velocity_after_mps, c.yaw_rate_after_radps)
         for v, c in zip(vehicles, crash.vehicles(), strict=True)
     ]
 
 
+def free_start(vehicle: Vehicle, state: FreeState) -> BodyStart:
+    """A vehicle outside the primary impact at its pre-impact state."""
+    heading = deg_to_rad(state.heading_deg)
+    direction = deg_to_rad(state.heading_deg + state.sideslip_deg)
+    speed = kmh_to_mps(state.speed_kmh)
+    return BodyStart(
+        vehicle,
+        np.array(state.position_m, dtype=float),
+        heading,
+        np.array([speed * math.cos(direction), speed * math.sin(direction)]),
+        deg_to_rad(state.yaw_rate_degps),
+    )
+
+
+def all_starts(scenario: Scenario, crash: Crash, pre: PreImpact) -> list[BodyStart]:
+    """Every vehicle's start of the motion, in the scenario's order: the pair just after
+    the primary impact, the others at their own pre-impact states."""
+    starts: list[BodyStart | None] = [None] * len(scenario.names)
+    ia, ib = scenario.pair_index
+    starts[ia], starts[ib] = body_starts(scenario.pair_vehicles, crash)
+    for name, state in pre.others.items():
+        i = scenario.names.index(name)
+        starts[i] = free_start(scenario.vehicles[i], state)
+    if any(s is None for s in starts):
+        missing = [n for n, s in zip(scenario.names, starts, strict=True) if s is None]
+        raise InputError(f"pre_impact.{missing[0]}", "has no state: every vehicle needs one")
+    return starts  # type: ignore[return-value]
+
+
 def run_forward(
-    vehicles: tuple[Vehicle, Vehicle],
+    scenario: Scenario,
     pre: PreImpact,
-    impact: ImpactModel,
-    scene: Scene,
-    settings: SimulationSettings,
+    impact: ImpactModel | None = None,
+    settings: SimulationSettings | None = None,
 ) -> ForwardResult:
-    """Impact then motion to rest of one pre-impact state."""
-    crash = collide(vehicles, pre, impact)
+    """Impact then motion to rest of one pre-impact state of the scenario's vehicles (with
+    these impact coefficients and simulation settings, default the scenario's)."""
+    impact = impact or scenario.impact
+    crash = collide(scenario.pair_vehicles, pre, impact)
     if not crash.feasible:
-        return ForwardResult(pre, crash, None, None)
+        return ForwardResult(pre, crash, None, None, scenario.names)
     motion = simulate_motion(
-        body_starts(vehicles, crash),
-        scene,
-        settings,
+        all_starts(scenario, crash, pre),
+        scenario.scene,
+        settings or scenario.simulation,
+        **_held(scenario),
         contact_restitution=impact.restitution,
         contact_friction=impact.secondary_friction,
     )
-    markers = rest_markers(vehicles, motion.rest_position_m, motion.rest_heading_rad)
-    return ForwardResult(pre, crash, motion, markers)
+    markers = rest_markers(scenario.vehicles, motion.rest_position_m, motion.rest_heading_rad)
+    return ForwardResult(pre, crash, motion, markers, scenario.names)
+
+
+def _held(scenario: Scenario) -> dict[str, Any]:  # TODO(lead): pass held_pairs always
+    return {"held_pairs": (scenario.pair_index,)} if len(scenario.names) > 2 else {}
+
+
+@dataclass(frozen=True)
+class CandidateRest:
+    """Where a candidate's vehicles came to rest (batched path): ``markers_m`` (N, 2, 2) in
+    the scenario's order, None (and ``time_limit_reached`` False) when its impact is not
+    physical."""
+
+    crash: Crash
+    markers_m: Vec | None
+    time_limit_reached: bool
+
+
+def run_many(
+    scenario: Scenario, pres: Sequence[PreImpact], impacts: Sequence[ImpactModel]
+) -> list[CandidateRest]:
+    """:func:`run_forward` of many candidates, their motions simulated together in one
+    Pymunk space: rest markers equal to run_forward's, and each candidate's the same
+    whatever else is in the call."""
+    crashes = collide_many(scenario.pair_vehicles, pres, impacts)
+    physical = [i for i, c in enumerate(crashes) if c.feasible]
+    rests = simulate_many(
+        [all_starts(scenario, crashes[i], pres[i]) for i in physical],
+        scenario.scene,
+        scenario.simulation,
+        **_held(scenario),
+        contact_restitution=[impacts[i].restitution for i in physical],
+        contact_friction=[impacts[i].secondary_friction for i in physical],
+    )
+    out = [CandidateRest(c, None, False) for c in crashes]
+    if not rests:
+        return out
+    markers = rest_markers(
+        scenario.vehicles,
+        np.stack([r.rest_position_m for r in rests]),
+        np.stack([r.rest_heading_rad for r in rests]),
+    )
+    for i, rest, m in zip(physical, rests, markers, strict=True):
+        out[i] = CandidateRest(crashes[i], m, rest.time_limit_reached)
+    return out
 
 
 def simulate(scenario: Scenario, pre_impact: PreImpact | None = None) -> ForwardResult:
@@ -124,7 +204,7 @@ def simulate(scenario: Scenario, pre_impact: PreImpact | None = None) -> Forward
         raise InputError(
             "pre_impact", "the scenario has no pre-impact state to simulate", scenario.source
         )
-    return run_forward(scenario.vehicles, pre, scenario.impact, scenario.scene, scenario.simulation)
+    return run_forward(scenario, pre)
 
 
 def fill_crush_stiffness(
@@ -136,7 +216,7 @@ def fill_crush_stiffness(
     gene name, each value so chosen, its unit and where it came from ("set" or "assumed",
     and a sentence). A stiffness neither given, chosen nor searched is an InputError."""
     chosen = dict(chosen or {})
-    names = [f"{k}.{g}" for k in VEHICLE_KEYS for g in STIFFNESS_GENES]
+    names = [f"{k}.{g}" for k in scenario.pair for g in STIFFNESS_GENES]
     for name in chosen:
         if name not in names:
             raise InputError(
@@ -151,7 +231,7 @@ def fill_crush_stiffness(
     bounds = scenario.search.bounds if scenario.search else {}
     notes: dict[str, dict[str, Any]] = {}
     crush = list(scenario.crush)
-    for i, (key, c) in enumerate(zip(VEHICLE_KEYS, scenario.crush, strict=True)):
+    for i, (key, c) in enumerate(zip(scenario.pair, scenario.crush, strict=True)):
         for gene in STIFFNESS_GENES:
             name = f"{key}.{gene}"
             unit = GENE_LIMITS[gene][2]

@@ -1,54 +1,62 @@
-"""``reconstruct(scenario)``: the search from rest positions back to the pre-impact state."""
+"""``reconstruct(scenario)``: the search from rest positions back to the pre-impact state.
+
+The search is a short loop over ask/tell algorithms (pymrecon.algorithms): the GA, then
+the CMA-ES refinement of its best. Each asks for gene vectors, a runner evaluates them
+(pymrecon.parallel: here, in worker processes, or on any executor), the algorithm is told
+their :class:`~pymrecon.inference.evaluation.Evaluation` records, and the whole state goes
+to the checkpoint. The checkpoint's state is, by phase::
+
+    {"phase": "ga", "ga": GeneticAlgorithm.state_dict()}
+    {"phase": "refine", "ga": GeneticAlgorithm.outcome(), "logbook": every row so far,
+     "refine": CMAESRefinement.state_dict() but its logbook rows (they follow the GA's
+     in "logbook")}
+"""
 
 from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from contextlib import ExitStack
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from pymrecon.algorithms.cmaes import refine_cmaes
-from pymrecon.algorithms.ga import NoPhysicalCandidate, SearchSettings, rows_of, run_ga
+from pymrecon.algorithms.algorithm import Algorithm
+from pymrecon.algorithms.cmaes import CMAESRefinement
+from pymrecon.algorithms.ga import GeneticAlgorithm, NoPhysicalCandidate, SearchSettings
 from pymrecon.errors import InputError
 from pymrecon.inference.diagnose import explain_no_physical_impact
-from pymrecon.inference.problem import PENALTY_MM, ReconstructionProblem
+from pymrecon.inference.evaluation import AT_REST, Evaluation, rank_of_row
+from pymrecon.inference.problem import ReconstructionProblem
 from pymrecon.inference.result import ReconstructionResult, Solution
-from pymrecon.io.results import result_to_dict, truth_error, write_results
 from pymrecon.model.scenario import Scenario
-from pymrecon.parallel.workers import (
-    WorkerError,
-    WorkerPool,
-    spaces_for,
-    split,
-    usable_workers,
+from pymrecon.parallel.runner import (
+    BatchEvaluator,
+    BatchProgress,
+    ExecutorRunner,
+    Runner,
+    SerialRunner,
 )
-from pymrecon.plot.figures import convergence_figure, rest_overlay_figure
-from pymrecon.plot.report import render_motion, write_reconstruction_figures
+from pymrecon.parallel.workers import ProcessRunner, WorkerError, usable_workers
 
 __all__ = [
     "BatchProgress",
+    "Reconstruction",
     "WorkerError",
-    "WorkerPool",
-    "chunked_evaluator",
+    "drive",
     "reconstruct",
     "settings_from_scenario",
 ]
 
 log = logging.getLogger("pymrecon")
 
-
 #: Settings checked against each other: a problem of the first names the others too.
 RELATED_SETTINGS = {
     "elite": ("population",),
     "refine_evaluations": ("refine_population",),
 }
-#: Called as a batch is worked through: (candidates done, candidates in the batch), and
-#: optionally what is done to them ("evaluating" by default, "checking" in the repair).
-BatchProgress = Callable[..., None]
 
 
 def settings_from_scenario(
@@ -84,43 +92,53 @@ def settings_from_scenario(
         raise InputError(f"search.{field}", problem, scenario.source) from None
 
 
-def chunked_evaluator(
-    problem: ReconstructionProblem,
-    executor: Executor | WorkerPool | None,
-    chunks: int,
-    placed: bool = False,
-    progress: BatchProgress | None = None,
-) -> Any:
-    """Score candidates in consecutive chunks, each simulated in a Pymunk space of its
-    own, on the executor's workers (or here, when there is none): ``chunks`` of them, more
-    for batches above :data:`pymrecon.parallel.workers.MAX_SPACE_CANDIDATES` per space. The
-    chunks depend on the batch and ``chunks`` only, so the results do not depend on the
-    executor or its workers. ``progress`` hears of each chunk done. Returns an
-    :data:`EvaluateMany`, or with ``placed`` an :data:`EvaluateMoved` (the candidates moved
-    to their best placement)."""
-    method = problem.evaluate_placed_many if placed else problem.evaluate_many
+#: Receives each logbook row as it is recorded.
+Progress = Callable[[dict[str, Any]], None]
 
-    def evaluate_many(vectors: list[list[float]]) -> list[Any]:
-        parts = split(vectors, spaces_for(len(vectors), chunks))
-        done = [0]
 
-        def tick(out: list[Any]) -> None:
-            done[0] += len(out)
-            if progress is not None:
-                progress(done[0], len(vectors))
-
+def drive(
+    algorithm: Algorithm,
+    evaluate: Callable[[list[list[float]]], list[Evaluation]],
+    *,
+    progress: Progress | None = None,
+    checkpoint: Callable[[], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> bool:
+    """Ask, evaluate, tell and checkpoint until ``algorithm`` is done; True when
+    ``should_stop`` ended it first (asked before each step, once the algorithm has a best
+    to report: a GA's initial population is always evaluated)."""
+    while not algorithm.done:
+        if should_stop is not None and algorithm.best is not None and should_stop():
+            return True
+        entry = algorithm.tell(evaluate(algorithm.ask()))
         if progress is not None:
-            progress(0, len(vectors))
-        if isinstance(executor, WorkerPool):
-            results = executor.map(method, parts, on_result=tick)
-        else:
-            results = []
-            for out in (executor.map if executor is not None else map)(method, parts):
-                results.append(out)
-                tick(out)
-        return [f for part in results for f in part]
+            progress(entry)
+        if checkpoint is not None:
+            checkpoint()
+    return False
 
-    return evaluate_many
+
+def _runner(
+    stack: ExitStack,
+    runner: Runner | None,
+    executor: Executor | None,
+    workers: int,
+    settings: SearchSettings,
+) -> Runner:
+    """The runner asked for, or one on ``executor``, or ``workers`` processes (capped at
+    what can work, with a warning), or this process."""
+    if runner is not None:
+        return runner
+    if executor is not None:
+        return ExecutorRunner(executor, workers)
+    if workers > 1:
+        largest = max(settings.population, settings.refine_population or 0)
+        workers, why = usable_workers(workers, largest, settings.evaluation_spaces)
+        if why:
+            log.warning(why)
+    if workers > 1:
+        return stack.enter_context(ProcessRunner(workers))
+    return SerialRunner()
 
 
 def reconstruct(
@@ -129,7 +147,8 @@ def reconstruct(
     *,
     workers: int = 1,
     executor: Executor | None = None,
-    progress: Callable[[dict[str, Any]], None] | None = None,
+    runner: Runner | None = None,
+    progress: Progress | None = None,
     on_checkpoint: Callable[[dict[str, Any]], None] | None = None,
     resume: dict[str, Any] | None = None,
     should_stop: Callable[[], bool] | None = None,
@@ -139,119 +158,38 @@ def reconstruct(
     the GA, then (``settings.refine_evaluations`` > 0) a CMA-ES refinement of its best.
 
     ``workers`` > 1 evaluates candidates in that many processes; or pass any
-    ``concurrent.futures`` executor. The result does not depend on either.
-    ``on_checkpoint`` receives a JSON-ready snapshot after every generation or refinement
-    iteration; ``resume`` continues from one, to the same result as an uninterrupted run.
-    ``should_stop`` (for Ctrl-C) ends the run after the current generation;
-    ``batch_progress`` hears how far the evaluation of each batch has got.
-    ``workers`` is capped at the cores and at the Pymunk spaces a generation is split into
-    (a warning says so). A search whose initial population holds no physical impact stops
-    with an InputError naming the bounds that exclude them.
+    ``concurrent.futures``-like executor (``executor``: a process pool, Dask's
+    ``client.get_executor()``) or a :class:`pymrecon.parallel.runner.Runner`. The result
+    does not depend on any of them. ``on_checkpoint`` receives a JSON-ready snapshot after
+    every generation or refinement iteration; ``resume`` continues from one, to the same
+    result as an uninterrupted run. ``should_stop`` (for Ctrl-C) ends the run after the
+    current generation; ``batch_progress`` hears how far the evaluation of each batch has
+    got. ``workers`` is capped at the cores and at the Pymunk spaces a generation is split
+    into (a warning says so). A search whose initial population holds no physical impact
+    stops with an InputError naming the bounds that exclude them.
     """
     problem = ReconstructionProblem.from_scenario(scenario)
     settings = settings or settings_from_scenario(scenario)
-    if executor is None and workers > 1:
-        largest = max(settings.population, settings.refine_population or 0)
-        workers, why = usable_workers(workers, largest, settings.evaluation_spaces)
-        if why:
-            log.warning(why)
     start = time.perf_counter()
+    refining = resume is not None and resume["phase"] == "refine"
     with ExitStack() as stack:
-        if executor is None and workers > 1:
-            executor = stack.enter_context(WorkerPool(workers))
-        spaces = settings.evaluation_spaces
-        evaluate_many = chunked_evaluator(problem, executor, spaces, progress=batch_progress)
-
-        if resume is not None and resume["phase"] == "refine":
-            ga = resume["ga"]
+        run = _runner(stack, runner, executor, workers, settings)
+        search = _Search(
+            problem,
+            settings,
+            BatchEvaluator(problem, run, settings.evaluation_spaces, batch_progress),
+            progress,
+            on_checkpoint,
+            should_stop,
+            batch_progress,
+        )
+        if refining:
+            ga = resume["ga"]  # type: ignore[index]
         else:
-            try:
-                outcome = run_ga(
-                    problem.space,
-                    settings,
-                    chunked_evaluator(
-                        problem, executor, spaces, settings.placement, progress=batch_progress
-                    ),
-                    penalty_mm=PENALTY_MM,
-                    feasible=problem.feasible_many,
-                    progress=progress,
-                    should_stop=should_stop,
-                    resume=resume["ga"] if resume else None,
-                    on_generation=(lambda snap: on_checkpoint({"phase": "ga", "ga": snap}))
-                    if on_checkpoint
-                    else None,
-                    batch_progress=batch_progress,
-                )
-            except NoPhysicalCandidate as exc:
-                why = explain_no_physical_impact(scenario, problem.space, seed=settings.seed)
-                raise InputError("search.bounds", f"{exc}: {why}", scenario.source) from None
-            ga = {
-                "hall_of_fame": rows_of(outcome.hall_of_fame),
-                "logbook": [dict(entry) for entry in outcome.logbook],
-                "evaluations": outcome.evaluations,
-                "feasibility_checks": outcome.feasibility_checks,
-                "generations": outcome.generations,
-                "stop_reason": outcome.stop_reason,
-                "elapsed_s": time.perf_counter() - outcome.clock_start,
-            }
-        logbook = [
-            dict(e)
-            for e in (
-                resume["logbook"] if resume and resume["phase"] == "refine" else ga["logbook"]
-            )
-        ]
-        vectors = [row[:-1] for row in ga["hall_of_fame"]]
-        best_fitness = ga["hall_of_fame"][0][-1]
-        evaluations, stop_reason = ga["evaluations"], ga["stop_reason"]
-        if (
-            settings.refine_evaluations > 0
-            and best_fitness >= settings.refine_target_mm
-            and stop_reason != "interrupted"
-        ):
-            clock_start = time.perf_counter() - (
-                resume["elapsed_s"] if resume and resume["phase"] == "refine" else ga["elapsed_s"]
-            )
-
-            def record(entry: dict[str, Any]) -> None:
-                logbook.append(entry)
-                if progress is not None:
-                    progress(entry)
-
-            def checkpoint(snap: dict[str, Any]) -> None:
-                if on_checkpoint is not None:
-                    on_checkpoint(
-                        {
-                            "phase": "refine",
-                            "ga": ga,
-                            "logbook": logbook,
-                            "refine": snap,
-                            "elapsed_s": time.perf_counter() - clock_start,
-                        }
-                    )
-
-            refined = refine_cmaes(
-                problem.space,
-                vectors[0],
-                best_fitness,
-                evaluate_many,
-                max_evaluations=settings.refine_evaluations,
-                target_mm=settings.refine_target_mm,
-                sigma=settings.refine_sigma,
-                population=settings.refine_population,
-                seed=settings.seed,
-                first_generation=ga["generations"] + 1,
-                penalty_mm=PENALTY_MM,
-                record=record,
-                clock_start=clock_start,
-                on_iteration=checkpoint,
-                should_stop=should_stop,
-                resume=resume["refine"] if resume and resume["phase"] == "refine" else None,
-                elites=vectors,
-            )
-            evaluations += refined.evaluations
-            stop_reason = f"{stop_reason}, then refinement: {refined.stop_reason}"
-            if refined.best_fitness < best_fitness:
-                vectors = [refined.best_vector, *vectors[: settings.hall_of_fame_size - 1]]
+            ga = search.genetic(resume["ga"] if resume is not None else None)
+        logbook, vectors, evaluations, stop_reason = search.refined(
+            ga, resume if refining else None
+        )
     solutions = tuple(_solution(problem, v) for v in vectors)
     return Reconstruction(
         scenario=scenario,
@@ -265,11 +203,102 @@ def reconstruct(
         stop_reason=stop_reason,
         feasibility_checks=ga.get("feasibility_checks", 0),
         wall_time_s=time.perf_counter() - start,
-        workers=workers if executor is not None else 1,
+        workers=run.workers,
     )
 
 
-def _solution(problem: ReconstructionProblem, vector: list[float]) -> Solution:
+@dataclass(frozen=True)
+class _Search:
+    """The two phases of a reconstruction, each ``drive`` over an algorithm, evaluated by
+    ``evaluate`` and checkpointed in the layout of the module's docstring."""
+
+    problem: ReconstructionProblem
+    settings: SearchSettings
+    evaluate: BatchEvaluator
+    progress: Progress | None
+    on_checkpoint: Callable[[dict[str, Any]], None] | None
+    should_stop: Callable[[], bool] | None
+    batch_progress: BatchProgress | None
+
+    def genetic(self, resume: dict[str, Any] | None) -> dict[str, Any]:
+        """Run (or, from a GA ``state_dict``, continue) the GA; its outcome."""
+        problem, settings = self.problem, self.settings
+        ga = GeneticAlgorithm(
+            problem.space, settings, problem.feasible_many, batch_progress=self.batch_progress
+        )
+        if resume is not None:
+            ga.load_state_dict(resume)
+        on_checkpoint = self.on_checkpoint
+        try:
+            interrupted = drive(
+                ga,
+                lambda vectors: self.evaluate(vectors, placed=settings.placement),
+                progress=self.progress,
+                checkpoint=(lambda: on_checkpoint({"phase": "ga", "ga": ga.state_dict()}))
+                if on_checkpoint is not None
+                else None,
+                should_stop=self.should_stop,
+            )
+        except NoPhysicalCandidate as exc:
+            scenario = problem.scenario
+            why = explain_no_physical_impact(scenario, problem.space, seed=settings.seed)
+            raise InputError("search.bounds", f"{exc}: {why}", scenario.source) from None
+        return ga.outcome("interrupted" if interrupted else None)
+
+    def refined(
+        self, ga: dict[str, Any], resume: dict[str, Any] | None
+    ) -> tuple[list[dict[str, Any]], list[list[float]], int, str]:
+        """The CMA-ES refinement of the GA's best (from ``resume``, a refinement-phase
+        state), unless it is off, the GA's best is at the target already or the GA was
+        interrupted. Returns every logbook row, the best distinct gene vectors (the best
+        first), the evaluations and the stop reason of the whole search."""
+        settings, n = self.settings, len(self.problem.space)
+        logbook = [dict(e) for e in ga["logbook"]]
+        vectors = [list(row[:n]) for row in ga["hall_of_fame"]]
+        best_rank = rank_of_row(ga["hall_of_fame"][0][n:])
+        evaluations, stop_reason = ga["evaluations"], ga["stop_reason"]
+        at_target = best_rank[0] == AT_REST and best_rank[2] < settings.refine_target_mm
+        if settings.refine_evaluations == 0 or at_target or stop_reason == "interrupted":
+            return logbook, vectors, evaluations, stop_reason
+        cma = CMAESRefinement(
+            self.problem.space,
+            vectors[0],
+            best_rank,
+            settings,
+            first_generation=ga["generations"] + 1,
+            elites=vectors,
+            elapsed_s=ga["elapsed_s"],
+        )
+        if resume is not None:
+            cma.load_state_dict({**resume["refine"], "logbook": resume["logbook"][len(logbook) :]})
+        on_checkpoint = self.on_checkpoint
+
+        def checkpoint() -> None:
+            assert on_checkpoint is not None
+            state = cma.state_dict()
+            rows = state.pop("logbook")
+            on_checkpoint({"phase": "refine", "ga": ga, "logbook": logbook + rows, "refine": state})
+
+        interrupted = drive(
+            cma,
+            lambda vectors: self.evaluate(vectors, placed=False),
+            progress=self.progress,
+            checkpoint=checkpoint if on_checkpoint is not None else None,
+            should_stop=self.should_stop,
+        )
+        why = "interrupted" if interrupted else cma.stop_reason
+        if cma.best_rank < best_rank:
+            vectors = [cma.best_vector, *vectors[: settings.hall_of_fame_size - 1]]
+        return (
+            logbook + [dict(e) for e in cma.logbook],
+            vectors,
+            evaluations + cma.evaluations,
+            f"{stop_reason}, then refinement: {why}",
+        )
+
+
+def _solution(problem: ReconstructionProblem, vector: Sequence[float]) -> Solution:
+    """A candidate simulated again on its own (the one-candidate path), in physical terms."""
     forward = problem.forward(vector)
     _, impact = problem.space.decode(vector)
     return Solution(
@@ -277,7 +306,7 @@ def _solution(problem: ReconstructionProblem, vector: list[float]) -> Solution:
         values=problem.space.values(vector),
         impact=impact,
         forward=forward,
-        fitness_mm=problem.score(forward, vector),
+        evaluation=problem.evaluation_of(forward, vector),
     )
 
 
@@ -285,15 +314,23 @@ class Reconstruction(ReconstructionResult):
     """A :class:`ReconstructionResult` (plain data) with its export and figures as methods:
     pymrecon.io.results writes it, pymrecon.plot draws it."""
 
+    # pymrecon.io and pymrecon.plot (a layer below) are imported when asked for: a search
+    # needs neither, and matplotlib takes a while to import.
     def to_dict(self) -> dict[str, Any]:
+        from pymrecon.io.results import result_to_dict
+
         return result_to_dict(self)
 
     def truth_error(self) -> dict[str, Any] | None:
+        from pymrecon.io.results import truth_error
+
         return truth_error(self)
 
     def write(self, directory: str | Path, figures: bool = True) -> list[Path]:
         """result.json, logbook.csv, logbook.json, hall_of_fame.json, a copy of the scenario
         file and (``figures``) convergence.png and rest_overlay.png in ``directory``."""
+        from pymrecon.io.results import write_results
+
         paths = write_results(self, directory)
         if figures:
             paths += self.save_figures(directory)
@@ -302,10 +339,14 @@ class Reconstruction(ReconstructionResult):
     # Figures: drawn by pymrecon.plot (matplotlib is imported only when asked for).
     def plot_convergence(self) -> Any:
         """Best and mean fitness per generation (a matplotlib Figure)."""
+        from pymrecon.plot.figures import convergence_figure
+
         return convergence_figure(self.logbook, self.settings.threshold_mm)
 
     def plot_rest_overlay(self) -> Any:
         """Impact configuration, paths and measured vs simulated rest outlines (a Figure)."""
+        from pymrecon.plot.figures import rest_overlay_figure
+
         return rest_overlay_figure(
             replace(self.scenario, impact=self.best.impact),
             self.best.forward,
@@ -313,10 +354,14 @@ class Reconstruction(ReconstructionResult):
         )
 
     def save_figures(self, directory: str | Path) -> list[Path]:
+        from pymrecon.plot.report import write_reconstruction_figures
+
         return write_reconstruction_figures(self, directory)
 
     def render_video(self, path: str | Path, **options: Any) -> int:
         """MP4 (or GIF, ``gif=True``) of the best solution's motion; see plot.report."""
+        from pymrecon.plot.report import render_motion
+
         return render_motion(
             self.scenario, self.best.forward.pre_impact, self.best.impact, path, **options
         )

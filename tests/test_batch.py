@@ -7,7 +7,7 @@ import pytest
 
 from pymrecon.algorithms.ga import SearchSettings
 from pymrecon.forward import body_starts
-from pymrecon.inference.problem import PENALTY_MM, ReconstructionProblem
+from pymrecon.inference.problem import ReconstructionProblem
 from pymrecon.io.scenario_file import load_scenario
 from pymrecon.motion.pymunk.batched import simulate_many
 from pymrecon.motion.pymunk.engine import simulate_motion
@@ -15,6 +15,12 @@ from pymrecon.physics.crash import collide
 from pymrecon.reconstruction import reconstruct
 
 from .conftest import SCENARIOS
+
+
+def objectives(evaluations):
+    """The objective (the paper's fitness, mm; +inf for a candidate that is not physical)
+    of each evaluation."""
+    return [e.objective for e in evaluations]
 
 
 def random_candidates(name, n, seed, spread=None):
@@ -82,16 +88,17 @@ def test_batched_fitness_equals_one_by_one_and_ranks_infeasible_candidates():
     _, problem, vectors = random_candidates("oblique_lateral", 60, seed=5)
     each = problem.evaluate_each(vectors)
     many = problem.evaluate_many(vectors)
-    np.testing.assert_allclose(many, each, rtol=1e-9, atol=1e-3)
-    assert any(f >= PENALTY_MM for f in many) and any(f < PENALTY_MM for f in many)
+    np.testing.assert_allclose(objectives(many), objectives(each), rtol=1e-9, atol=1e-3)
+    assert [e.physical for e in many] == [e.physical for e in each]
+    assert any(not e.physical for e in many) and any(e.physical for e in many)
 
 
 def test_candidates_do_not_interact():
     """The same candidate alone or among others, on any cell of the grid, rests alike."""
     _, problem, vectors = random_candidates("oblique_rear", 12, seed=2, spread=0.05)
-    alone = [problem.evaluate_many([v])[0] for v in vectors]
-    together = problem.evaluate_many(vectors)
-    reversed_ = problem.evaluate_many(vectors[::-1])[::-1]
+    alone = objectives(problem.evaluate_many([v])[0] for v in vectors)
+    together = objectives(problem.evaluate_many(vectors))
+    reversed_ = objectives(problem.evaluate_many(vectors[::-1])[::-1])
     np.testing.assert_allclose(together, alone, rtol=1e-9, atol=1e-6)
     np.testing.assert_allclose(reversed_, alone, rtol=1e-9, atol=1e-6)
 
@@ -119,8 +126,8 @@ def test_grouping_changes_results_by_rounding_only():
     """A candidate's result is (nearly always bit for bit) the same in any space; the search
     keeps its grouping fixed by its settings, so the worker count changes nothing."""
     _, problem, vectors = random_candidates("oblique_lateral", 30, seed=9, spread=0.05)
-    whole = problem.evaluate_many(vectors)
-    halves = problem.evaluate_many(vectors[:13]) + problem.evaluate_many(vectors[13:])
+    whole = objectives(problem.evaluate_many(vectors))
+    halves = objectives(problem.evaluate_many(vectors[:13]) + problem.evaluate_many(vectors[13:]))
     np.testing.assert_allclose(halves, whole, rtol=0, atol=1e-6)  # mm
     assert sum(a == b for a, b in zip(whole, halves, strict=True)) >= len(whole) - 2
 
@@ -128,12 +135,12 @@ def test_grouping_changes_results_by_rounding_only():
 def test_shapes_joining_only_when_near_loses_no_contact(monkeypatch):
     """Shapes enter Pymunk's collision detection only while a pair is near; with them in
     all the time (after the crash contact is released) every motion is the same."""
-    import pymrecon.motion.pymunk.engine as simulation
+    import pymrecon.motion.pymunk.pairs as pairs
 
     scenario, problem, vectors = random_candidates("oblique_rear", 30, seed=11, spread=0.05)
     runs = {}
-    for near_m in (simulation.NEAR_GAP_M, 1e9):
-        monkeypatch.setattr(simulation, "NEAR_GAP_M", near_m)
+    for near_m in (pairs.NEAR_GAP_M, 1e9):
+        monkeypatch.setattr(pairs, "NEAR_GAP_M", near_m)
         runs[near_m] = []
         for v in vectors:
             pre, impact = problem.space.decode(v)
@@ -156,21 +163,21 @@ def test_shapes_joining_only_when_near_loses_no_contact(monkeypatch):
 
 
 def test_direct_chipmunk_calls_and_the_compiled_loop_step_exactly_like_pymunk(monkeypatch):
-    """The steppers' direct Chipmunk calls (pymrecon.motion.pymunk.engine.DirectChipmunk), in Python
-    or in the compiled loop (kernel.run_steps), give bit for bit the motions of
+    """The steppers' direct Chipmunk calls (pymrecon.motion.pymunk.chipmunk.DirectChipmunk), in
+    Python or in the compiled loop (chipmunk.run_steps), give bit for bit the motions of
     pymunk.batch and Space.step, later contacts included."""
-    import pymrecon.motion.pymunk.engine as simulation
+    from pymrecon.motion.pymunk import chipmunk
 
     # this Pymunk passed the probes: the fast paths are the ones under test
-    assert simulation.DIRECT and simulation.COMPILED_LOOP
+    assert chipmunk.direct_ok() and chipmunk.compiled_loop_ok()
     # the candidates of the test above: at least 5 of them have later contacts
     scenario, problem, vectors = random_candidates("oblique_rear", 30, seed=11, spread=0.05)
     pre, impact = problem.space.decode(vectors[0])
     starts = body_starts(scenario.vehicles, collide(scenario.vehicles, pre, impact))
     runs = []
     for direct, compiled in ((True, True), (True, False), (False, False)):
-        monkeypatch.setattr(simulation, "DIRECT", direct)
-        monkeypatch.setattr(simulation, "COMPILED_LOOP", compiled)
+        monkeypatch.setattr(chipmunk, "direct_ok", lambda direct=direct: direct)
+        monkeypatch.setattr(chipmunk, "compiled_loop_ok", lambda compiled=compiled: compiled)
         motion = simulate_motion(starts, scenario.scene, scenario.simulation)
         runs.append(
             (

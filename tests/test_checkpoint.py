@@ -266,24 +266,26 @@ def test_another_scenario_is_said_to_differ(tmp_path, scenario, ga_state):
     assert read_checkpoint(path, fingerprint(other_table, SETTINGS)) == ga_state
 
 
-def test_a_format_1_checkpoint_is_checked_too(tmp_path, scenario, ga_state):
+def test_a_checkpoint_of_an_older_format_is_refused_saying_so(tmp_path, scenario, ga_state):
+    """Formats 1 and 2 held penalised fitness values, which do not turn into the ranks
+    of evaluation records exactly: they are refused in one line naming their version."""
     key = fingerprint(scenario, SETTINGS)
     path = tmp_path / CHECKPOINT_NAME
-
     content = dataclasses.replace(scenario, source=None)  # what format 1 hashed
     legacy = hashlib.sha256((repr(content) + repr(SETTINGS)).encode()).hexdigest()
-
-    def write_v1(state, hash_=legacy):
-        data = {"format": "pymrecon-checkpoint", "version": 1, "fingerprint": hash_}
-        path.write_text(json.dumps({**data, "state": state}))
-
-    write_v1(ga_state)
+    for version, fingerprint_ in ((1, legacy), (2, key.to_dict())):
+        data = {"format": "pymrecon-checkpoint", "version": version, "fingerprint": fingerprint_}
+        path.write_text(json.dumps({**data, "pymrecon_version": "0.1.0", "state": ga_state}))
+        with pytest.raises(InputError) as info:
+            read_checkpoint(path, key)
+        message = str(info.value)
+        assert f"checkpoint format version {version} is not 3 (written by pymrecon " in message
+        assert "penalised fitness values" in message and "\n" not in message
+    # the current format is checked as before: its fingerprint, then its state
+    write_checkpoint(path, key, ga_state)
     assert read_checkpoint(path, key) == ga_state
-    write_v1(ga_state, "0" * 64)
-    with pytest.raises(InputError, match="a format 1 checkpoint does not say which"):
-        read_checkpoint(path, key)
     ga_state["ga"]["gen"] = 999
-    write_v1(ga_state)
+    write_checkpoint(path, key, ga_state)
     with pytest.raises(InputError, match=r"ga\.gen is 999"):
         read_checkpoint(path, key)
 

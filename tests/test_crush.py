@@ -138,7 +138,7 @@ def test_energy_and_force_balance_hold_on_the_synthetic_cases(name):
     unknown = {g.name: stiffness[g.name] for g in problem.space.genes if "stiffness" in g.name}
     truth = problem.space.encode(scenario.pre_impact, scenario.impact, unknown)
     assert problem.energy_term_mm(crash, truth) < 0.5  # under 25 J and 0.5 kN
-    assert problem.evaluate(truth) < 0.5
+    assert problem.evaluate(truth).objective < 0.5
 
 
 def test_a_wrong_stiffness_breaks_the_energy_balance_by_what_the_formula_says():
@@ -154,7 +154,7 @@ def test_a_wrong_stiffness_breaks_the_energy_balance_by_what_the_formula_says():
     crush = sum(c.energy_j for c in crush_of(wrong.crush, crash, {}))
     expected = scenario.crush_weight_mm_per_kj * (crush - crash.energy_dissipated_j) / 1000.0
     assert expected > 50.0
-    assert problem.evaluate(truth) == pytest.approx(expected, abs=0.5)
+    assert problem.evaluate(truth).objective == pytest.approx(expected, abs=0.5)
 
 
 @pytest.mark.parametrize("vehicle", ["A", "B"])

@@ -10,15 +10,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pymrecon.core import kernel, tyres
+from pymrecon.core.tyre_models.locked import LOCKED
 from pymrecon.model.scenario import Scene
-from pymrecon.motion.pymunk.engine import BodyStart, MotionConstants
+from pymrecon.motion.pymunk.engine import BodyStart, MotionModel
 
 from .conftest import make_car
 
 SCENE = Scene(mu=0.7, g_mps2=9.81)
 DT = 0.002
-READ = np.arange(6, dtype=np.intp)  # x, y, angle, vx, vy, omega
-WRITE = np.arange(3, dtype=np.intp)  # fx, fy, torque
+# where x, y, angle, vx, vy, omega are read, then where fx, fy, torque are written
+COLUMNS = np.array([0, 1, 2, 3, 4, 5, 0, 1, 2], dtype=np.intp)
 
 
 def bodies(n: int, seed: int, scale: float = 1.0):
@@ -29,7 +30,7 @@ def bodies(n: int, seed: int, scale: float = 1.0):
         BodyStart(cars[i % 2], np.zeros(2), 0.0, rng.normal(0, 8, 2), rng.normal(0, 2))
         for i in range(n)
     ]
-    constants = MotionConstants.of(starts, SCENE, DT)
+    constants = MotionModel.of(starts, SCENE, DT).constants
     raw = np.column_stack(
         [
             rng.uniform(-50, 50, (n, 2)),
@@ -42,19 +43,27 @@ def bodies(n: int, seed: int, scale: float = 1.0):
     return constants, raw
 
 
-def run_kernel(constants, raw, partner=None, held=None, near=None):
+def links_of(partner, pair):
+    """The kernel's ``links`` (B, K, 2) from partners and pair indices (B, K)."""
+    return np.stack([np.asarray(partner), np.asarray(pair)], axis=-1).astype(np.intp)
+
+
+def run_kernel(constants, raw, links=None, flags=None):
+    """One kernel step of bodies in rows 0 to n - 1, body i in row i; ``links`` (n, K, 2)
+    by body, ``flags`` (P, 2) held and near by pair (default: no pairs)."""
     n = len(raw)
     out = np.zeros((n, 3))
     rest = np.zeros(n, dtype=bool)
     moving = np.zeros(1, dtype=np.intp)
-    partner = np.full(n, -1, dtype=np.intp) if partner is None else partner
-    held = np.zeros(n, dtype=bool) if held is None else held
-    near = np.zeros(n, dtype=bool) if near is None else near
-    rows = np.empty(2 * n, dtype=np.intp)
+    links = np.full((n, 1, 2), -1, dtype=np.intp) if links is None else links
+    flags = np.zeros((0, 2), dtype=bool) if flags is None else flags
+    rows = np.empty(n + len(flags), dtype=np.intp)
     counts = np.zeros(3, dtype=np.intp)
+    rows_of_bodies = np.arange(n, dtype=np.intp)
     kernel.step(
-        raw, READ, out, WRITE, constants.packed(DT), np.zeros(n, dtype=np.intp), moving, rest,
-        partner, held, near, np.array([1e-6, 0.5, 1.0]), rows, counts, np.empty((n, 2)),
+        raw, constants, COLUMNS, out, np.zeros(n, dtype=np.intp), moving, rest,
+        rows_of_bodies, rows_of_bodies, links, flags, np.array([1e-6, 0.5, 1.0]),
+        rows, counts, np.empty((n, 2)),
     )  # fmt: skip
     return out, rest, counts, rows
 
@@ -63,18 +72,9 @@ def run_kernel(constants, raw, partner=None, held=None, near=None):
 def test_kernel_forces_equal_the_numpy_reference(seed):
     constants, raw = bodies(64, seed)
     out, rest, _, _ = run_kernel(constants, raw)
-    force, torque = tyres.chassis_forces(
-        raw[:, 2],
-        raw[:, 3:5],
-        raw[:, 5],
-        constants.wheels,
-        constants.wheel_friction,
-        constants.cap_mass,
-        constants.aero,
-        DT,
-    )
+    force, torque = tyres.chassis_forces(LOCKED, constants, raw[:, 2], raw[:, 3:5], raw[:, 5])
     expected_rest = tyres.at_rest(
-        raw[:, 3:5], raw[:, 5], constants.speed_threshold, constants.yaw_threshold
+        raw[:, 3:5], raw[:, 5], constants["speed_threshold"], constants["yaw_threshold"]
     )
     np.testing.assert_array_equal(rest, expected_rest)
     moving = ~rest
@@ -90,10 +90,10 @@ def test_near_standstill_each_wheel_is_capped_at_what_stops_it_in_one_step():
     out, rest, _, _ = run_kernel(constants, raw)
     assert not rest.any()
     for i in range(2):
-        cap = constants.cap_mass[i] / DT  # kg/s, each wheel
+        cap = constants["cap"][i]  # kg/s, each wheel: its quarter effective mass / dt
         v = raw[i, 3:5]
-        assert np.all(cap * np.linalg.norm(v) < constants.wheel_friction[i])  # not Coulomb
-        expected = -(cap.sum() + constants.aero[i, 0:2]) * v  # body axes = global here
+        assert np.all(cap * np.linalg.norm(v) < constants["wheel_friction"][i])  # not Coulomb
+        expected = -(cap.sum() + constants["aero"][i, 0:2]) * v  # body axes = global here
         np.testing.assert_allclose(out[i, 0:2], expected, rtol=1e-12, atol=1e-9)
 
 
@@ -101,10 +101,10 @@ def test_a_sliding_body_is_braked_by_mu_m_g_against_its_velocity():
     constants, raw = bodies(2, 5)
     raw[:, 3:6] = [[12.0, -5.0, 0.0], [0.0, 20.0, 0.0]]
     out, _, _, _ = run_kernel(constants, raw)
-    mass = 4 * constants.wheel_friction / (SCENE.mu * SCENE.g_mps2)
+    mass = 4 * constants["wheel_friction"] / (SCENE.mu * SCENE.g_mps2)
     for i in range(2):
         v = raw[i, 3:5]
-        drag = constants.aero[i]  # linear aero damping in body axes, small beside friction
+        drag = constants["aero"][i]  # linear aero damping in body axes, small beside friction
         expected = -SCENE.mu * mass[i] * SCENE.g_mps2 * v / np.linalg.norm(v)
         assert np.linalg.norm(out[i, 0:2] - expected) <= 2 * (drag[0] + drag[1]) * 20.0
         assert np.dot(out[i, 0:2], v) < 0
@@ -112,7 +112,7 @@ def test_a_sliding_body_is_braked_by_mu_m_g_against_its_velocity():
 
 def outline(constants, i, x, y, angle):
     """Corners (counter-clockwise) of body i's outline at (x, y, angle), global frame."""
-    cx, cy, half_l, half_w = constants.outline_box[i]
+    cx, cy, half_l, half_w = constants["box"][i]
     local = np.array(
         [(cx + sx * half_l, cy + sy * half_w) for sx, sy in ((1, -1), (1, 1), (-1, 1), (-1, -1))]
     )
@@ -170,7 +170,7 @@ def polygon_distance(a, b) -> float:
 )
 def test_outline_gap_is_positive_exactly_when_apart_and_never_exceeds_the_distance(x, y, a, b):
     constants, _ = bodies(2, 0)
-    k = constants.packed(DT)
+    k = constants
     gap = kernel.outline_gap(
         0.0, 0.0, math.cos(a), math.sin(a), k[0], x, y, math.cos(b), math.sin(b), k[1]
     )
@@ -184,24 +184,24 @@ def test_outline_gap_is_positive_exactly_when_apart_and_never_exceeds_the_distan
 
 def test_crash_pair_is_released_once_apart_and_shapes_follow_the_gap():
     constants, raw = bodies(2, 3)
-    half_a, half_b = constants.outline_box[0, 2], constants.outline_box[1, 2]
-    cx_a, cx_b = constants.outline_box[0, 0], constants.outline_box[1, 0]
+    half_a, half_b = constants["box"][0, 2], constants["box"][1, 2]
+    cx_a, cx_b = constants["box"][0, 0], constants["box"][1, 0]
     raw[:, 1:3] = 0.0  # both on the x axis, headings 0
-    partner = np.array([1, 0], dtype=np.intp)
-    held = np.array([True, True])
-    near = np.array([False, False])
+    links = links_of([[1], [0]], [[0], [0]])  # one pair, index 0
+    flags = np.array([[True, False]])  # held, not near
+    held, near = flags[:, kernel.HELD], flags[:, kernel.NEAR]
 
     def place(gap):  # B's outline `gap` metres ahead of A's
         raw[0, 0] = 0.0
         raw[1, 0] = (cx_a + half_a) + gap + half_b - cx_b
-        return run_kernel(constants, raw, partner, held, near)
+        return run_kernel(constants, raw, links, flags)
 
     _, _, counts, _ = place(-0.3)  # overlapping: still the crash contact
     assert held.all() and not near.any() and counts[kernel.CHANGED] == 0
     _, _, counts, rows = place(0.01)  # apart: released, and near, so shapes join
-    assert not held.any() and near.all() and counts[kernel.CHANGED] == 2
+    assert not held.any() and near.all() and counts[kernel.CHANGED] == 1
     stopped = counts[kernel.STOPPED]
-    assert sorted(rows[stopped : stopped + 2]) == [0, 1]
+    assert rows[stopped : stopped + 1].tolist() == [0]  # the pair that changed
     place(0.8)  # between near (0.5) and far (1.0): stays in
     assert near.all()
     place(1.2)  # beyond far: leaves
@@ -210,3 +210,64 @@ def test_crash_pair_is_released_once_apart_and_shapes_follow_the_gap():
     assert not near.any()
     place(-0.1)  # a later contact is never held again
     assert near.all() and not held.any()
+
+
+def test_pairs_of_many_bodies_are_watched_each_and_reported_by_lower_row():
+    """Three bodies in a row (rows in another order than the bodies): every pair has its
+    own flags; a pair is visited from its lower row, so the changes come in that order."""
+    constants, raw = bodies(3, 6)
+    raw[:, 1:6] = 0.0
+    half = constants["box"][:, 2]
+    centre = constants["box"][:, 0]
+    # body 0 at x = 0, body 1 just ahead of it (0.01 m gap), body 2 0.3 m ahead of body 1
+    x1 = centre[0] + half[0] + 0.01 + half[1] - centre[1]
+    x2 = x1 + centre[1] + half[1] + 0.3 + half[2] - centre[2]
+    raw[:, 0] = [0.0, x1, x2]
+    order = np.array([2, 0, 1], dtype=np.intp)  # row r holds body order[r]
+    row_of = np.argsort(order)
+    # pairs (0, 1), (0, 2), (1, 2)
+    links = links_of([[1, 2], [0, 2], [0, 1]], [[0, 1], [0, 2], [1, 2]])
+    flags = np.array([[True, False], [False, False], [False, False]])
+    held, near = flags[:, kernel.HELD], flags[:, kernel.NEAR]
+    n = 3
+    rows = np.empty(n + 3, dtype=np.intp)
+    counts = np.zeros(3, dtype=np.intp)
+    k = constants[order]
+    kernel.step(
+        raw[order], k, COLUMNS, np.zeros((n, 3)), np.zeros(n, dtype=np.intp),
+        np.zeros(1, dtype=np.intp), np.zeros(n, dtype=bool), order, row_of, links, flags,
+        np.array([1e-6, 0.5, 1.0]), rows, counts, np.empty((n, 2)),
+    )  # fmt: skip
+    # (0, 1) apart by 0.01 m: released and near; (1, 2) 0.3 m: near; (0, 2) far
+    assert held.tolist() == [False, False, False] and near.tolist() == [True, False, True]
+    # body 2 is row 0, body 0 row 1, body 1 row 2: (1, 2) is visited from row 0, (0, 1)
+    # from row 1
+    assert counts[kernel.CHANGED] == 2 and rows[counts[kernel.STOPPED] :][:2].tolist() == [2, 0]
+
+
+def test_leaving_rows_take_the_last_row_in_their_place():
+    """remove_rows is Chipmunk's swap-with-the-last, and the rows it leaves hold their
+    bodies' constants and forces: the kernel on them gives the forces it gave before."""
+    constants, raw = bodies(12, 7)
+    order = np.random.default_rng(1).permutation(12).astype(np.intp)
+    first_order = order.copy()
+    row_of = np.argsort(order)
+    k = constants[order]
+    raw = raw[order]  # row r: body order[r]
+    before, _, _, _ = run_kernel(k, raw)
+    out = before.copy()
+    rest = np.zeros(12, dtype=bool)
+    candidate = np.zeros(12, dtype=np.intp)
+    expected = order.tolist()
+    leaving = np.array([order[5], order[11], order[0], order[3]], dtype=np.intp)
+    for b in leaving.tolist():  # Chipmunk's cpArrayDeleteObj, one by one
+        r = expected.index(b)
+        expected[r] = expected[-1]
+        expected.pop()
+    live = kernel.remove_rows(leaving, 12, row_of, order, candidate, k, out, rest)
+    assert live == 8 and order[:live].tolist() == expected
+    assert all(row_of[b] == r for r, b in enumerate(expected)) and np.all(row_of[leaving] < 0)
+    old_rows = [first_order.tolist().index(b) for b in expected]
+    np.testing.assert_array_equal(out[:live], before[old_rows])
+    again, _, _, _ = run_kernel(k[:live], raw[old_rows])
+    np.testing.assert_array_equal(again, before[old_rows])

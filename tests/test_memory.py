@@ -13,7 +13,7 @@ import pymunk.batch
 import pytest
 
 import pymrecon.motion.pymunk.batched
-import pymrecon.motion.pymunk.engine as simulation
+from pymrecon.motion.pymunk import chipmunk
 from pymrecon.forward import body_starts
 from pymrecon.inference.problem import ReconstructionProblem
 from pymrecon.io.scenario_file import load_scenario
@@ -134,7 +134,7 @@ def test_leaving_bodies_keep_every_row_in_chipmunk_order(lateral, monkeypatch, m
             assert self.candidate[: self.live].tolist() == (actual // 2).tolist()
             checked.append(self.live)
 
-    monkeypatch.setattr(simulation, "REMOVAL_MIRRORED", mirrored)
+    monkeypatch.setattr(chipmunk, "removal_mirrored", lambda: mirrored)
     monkeypatch.setattr(pymrecon.motion.pymunk.batched, "Stepper", Checked)
     assert problem.evaluate_many(vectors) == expected
     assert len(checked) > 20

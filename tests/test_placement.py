@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from pymrecon.algorithms.ga import SearchSettings
 from pymrecon.core.rigid_fit import best_rigid_fit, fitted_squared_error, rotate
-from pymrecon.inference.problem import PENALTY_MM, ReconstructionProblem
+from pymrecon.inference.problem import ReconstructionProblem
 from pymrecon.io.scenario_file import load_scenario
 from pymrecon.reconstruction import reconstruct
 
@@ -73,19 +73,19 @@ def test_placed_candidates_simulated_again_give_their_placed_fitness(name):
     space = problem.space
     rng = np.random.default_rng(11)
     vectors = (space.low + rng.random((40, len(space))) * (space.high - space.low)).tolist()
-    placed = problem.evaluate_placed_many(vectors)
+    placed = problem.evaluate_many(vectors, placed=True)
     plain = problem.evaluate_many(vectors)
-    again = problem.evaluate_many([moved for _, moved in placed])
-    physical = [i for i, f in enumerate(plain) if f < PENALTY_MM]
+    again = problem.evaluate_many([e.moved or v for e, v in zip(placed, vectors, strict=True)])
+    physical = [i for i, e in enumerate(plain) if e.at_rest]
     assert len(physical) >= 20
     names = space.names
     moved_some = 0
     for i in physical:
-        fitness, moved = placed[i]
+        fitness, moved = placed[i].objective, placed[i].moved
         assert np.all(space.low <= moved) and np.all(np.asarray(moved) <= space.high)
-        assert fitness <= plain[i] + 1e-9
+        assert fitness <= plain[i].objective + 1e-9
         # the motion of the moved candidate is the moved motion (to rounding of the physics)
-        assert again[i] == pytest.approx(fitness, abs=0.01)
+        assert again[i].objective == pytest.approx(fitness, abs=0.01)
         changed = {n for n, a, b in zip(names, vectors[i], moved, strict=True) if a != b}
         assert changed <= {"collision_x_m", "collision_y_m", "A.heading_deg", "B.heading_deg"}
         moved_some += bool(changed)
@@ -93,10 +93,10 @@ def test_placed_candidates_simulated_again_give_their_placed_fitness(name):
             ia, ib = names.index("A.heading_deg"), names.index("B.heading_deg")
             turn_a, turn_b = moved[ia] - vectors[i][ia], moved[ib] - vectors[i][ib]
             assert turn_a == pytest.approx(turn_b, abs=1e-9)
-        assert plain[i] - fitness > 1.0 or not changed
+        assert plain[i].objective - fitness > 1.0 or not changed
     assert moved_some >= len(physical) // 2
-    for i in set(range(len(vectors))) - set(physical):  # not physical: scored, not moved
-        assert placed[i] == (plain[i], vectors[i])
+    for i in set(range(len(vectors))) - set(physical):  # not physical: evaluated, not moved
+        assert placed[i] == plain[i] and placed[i].moved is None
 
 
 def test_a_shifted_and_turned_truth_is_placed_back_onto_the_truth():
@@ -109,27 +109,33 @@ def test_a_shifted_and_turned_truth_is_placed_back_onto_the_truth():
     off[names.index("collision_y_m")] -= 0.15
     off[names.index("A.heading_deg")] += 2.5
     off[names.index("B.heading_deg")] += 2.5
-    assert problem.evaluate(off) > 400.0
-    [(fitness, moved)] = problem.evaluate_placed_many([off.tolist()])
-    assert fitness < 0.01
-    np.testing.assert_allclose(moved, truth, atol=1e-5)
+    assert problem.evaluate(off).objective > 400.0
+    [placed] = problem.evaluate_many([off.tolist()], placed=True)
+    assert placed.objective < 0.01
+    np.testing.assert_allclose(placed.moved, truth, atol=1e-5)
 
 
 def test_a_contact_normal_fixed_in_the_ground_only_shifts():
     problem = _problem("oblique_lateral")
     s = problem.scenario
-    fixed_normal = replace(s, impact=replace(s.impact, contact_normal=150.0))
+    # the true normal (B's left face, -30 degrees), fixed in the ground: 150 degrees, the
+    # opposite, made every candidate of this test non-physical and the test vacuous
+    fixed_normal = replace(s, impact=replace(s.impact, contact_normal=-30.0))
     problem = ReconstructionProblem.from_scenario(fixed_normal)
     space = problem.space
     rng = np.random.default_rng(2)
     vectors = (space.low + rng.random((30, len(space))) * (space.high - space.low)).tolist()
     plain = problem.evaluate_many(vectors)
     headings = [space.names.index(n) for n in ("A.heading_deg", "B.heading_deg")]
-    for (fitness, moved), v, f in zip(
-        problem.evaluate_placed_many(vectors), vectors, plain, strict=True
-    ):
+    placed = problem.evaluate_many(vectors, placed=True)
+    shifted = [
+        e.moved is not None and list(e.moved) != v for e, v in zip(placed, vectors, strict=True)
+    ]
+    assert sum(shifted) >= 10  # the collision place moved: placement works here
+    for e, v, f in zip(placed, vectors, plain, strict=True):
+        moved = e.moved or v
         assert [moved[i] for i in headings] == [v[i] for i in headings]
-        assert fitness <= f + 1e-9
+        assert e.objective <= f.objective + 1e-9
 
 
 def test_placement_speeds_up_the_search_and_can_be_switched_off():

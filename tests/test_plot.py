@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import io
 import math
 import subprocess
 import sys
+import types
 import warnings
 
 import imageio_ffmpeg
@@ -15,27 +17,40 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.colors import to_rgb
+from matplotlib.colors import to_hex, to_rgb
 from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 
+from pymrecon.errors import InputError
 from pymrecon.forward import simulate
 from pymrecon.io.scenario_file import load_scenario
-from pymrecon.model.scenario import RestEvidence
+from pymrecon.model.scenario import MAX_VEHICLES, RestEvidence
 from pymrecon.plot.drawing import (
     NAMED_COLOURS,
+    WHEEL_COLOUR,
     body_polygon,
+    contact_point,
     pose_from_evidence,
+    poses_at,
     scale_bar_length,
+    secondary_impact_label,
+    secondary_impacts,
     vehicle_colours,
 )
-from pymrecon.plot.figures import convergence_figure, rest_overlay_figure, save_figure
+from pymrecon.plot.figures import (
+    SECONDARY_IMPACTS_LISTED,
+    convergence_figure,
+    rest_overlay_figure,
+    save_figure,
+)
 from pymrecon.plot.report import forward_for_video
 from pymrecon.plot.video import (
+    SECONDARY_MARK_S,
     MotionRenderer,
     VideoError,
     frame_times,
     progress_bar,
     render_video,
+    vehicle_summary,
 )
 
 from .conftest import SCENARIOS
@@ -416,3 +431,329 @@ def test_a_failing_encoder_leaves_no_file_and_keeps_the_old_one(rear, tmp_path, 
     assert info.value.filename == str(target) and "\n" not in str(info.value)
     assert [p.name for p in tmp_path.iterdir()] == ["clip.mp4"]
     assert target.read_bytes() == b"old video"
+
+
+# --- three or more vehicles, by name (pushed_into_parked: A into B, B into a parked van) ---
+
+
+@pytest.fixture(scope="module")
+def parked():
+    """The three-vehicle case, its simulated rest positions as the evidence. Returns the
+    scenario (with that evidence, where the scenario accepts it), the forward run and the
+    evidence (in the order of the names)."""
+    scenario = load_scenario(SCENARIOS / "pushed_into_parked.toml")
+    assert scenario.names == ("A", "B", "van") and scenario.pair == ("A", "B")
+    forward = simulate(scenario)
+    evidence = forward.evidence()
+    # the scenario refuses rest outlines that overlap more than crush explains, as a motion
+    # that cannot yet resolve a contact leaves them (the figures draw them all the same)
+    with contextlib.suppress(InputError):
+        scenario = dataclasses.replace(scenario, evidence=evidence)
+    return scenario, forward, evidence
+
+
+def shows_vehicle(frame, renderer, position, heading, scenario, i, atol):
+    """Whether the frame shows vehicle i's fill around its CM or around a point halfway to
+    its front, rear or sides (one is enough: another vehicle, or a name, may cover the
+    rest): most pixels of a 5 x 5 square there have that colour."""
+    vehicle = scenario.vehicles[i]
+    half_l, half_w = 0.25 * vehicle.length_m, 0.25 * vehicle.width_m
+    local = np.array([[0.0, 0.0], [half_l, 0.0], [-half_l, 0.0], [0.0, half_w], [0.0, -half_w]])
+    fill = expected_fill(scenario, i)
+    for point in body_points(local, position, heading):
+        col, row = renderer.pixel(*point)
+        window = frame[row - 2 : row + 3, col - 2 : col + 3, :3].astype(float)
+        if (np.abs(window - fill).max(axis=-1) <= atol).mean() > 0.6:
+            return True
+    return False
+
+
+def body_points(local, position, heading):
+    c, s = math.cos(heading), math.sin(heading)
+    return [position + np.array([c * x - s * y, s * x + c * y]) for x, y in local]
+
+
+def labels_of(fig):
+    return [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+
+
+def with_secondary_impacts(forward, *impacts):
+    """The forward run, its motion reporting these secondary impacts (as the engine does)."""
+    motion = types.SimpleNamespace(**{**vars(forward.motion), "secondary_impacts": tuple(impacts)})
+    return dataclasses.replace(forward, motion=motion)
+
+
+def secondary(time_s, bodies, impulse_ns=1500.0):
+    return types.SimpleNamespace(time_s=time_s, bodies=bodies, impulse_ns=impulse_ns)
+
+
+def test_colours_of_two_vehicles_are_as_before_and_further_vehicles_differ(rear, parked):
+    scenario, _ = rear
+    plain = named(scenario, "", "")
+    assert [c.face for c in vehicle_colours(plain.vehicles)] == ["#1f5fbf", "#c0392b"]
+    assert [c.face for c in vehicle_colours(scenario.vehicles)] == [
+        NAMED_COLOURS["red"],
+        NAMED_COLOURS["blue"],
+    ]
+    three, _, _ = parked
+    colours = vehicle_colours(three.vehicles)
+    assert len(colours) == 3
+    assert colours[0].face == NAMED_COLOURS["grey"] and colours[1].face == NAMED_COLOURS["blue"]
+    # as many vehicles as a scenario may have, nameless or all "red": none alike
+    for name in ("", "red car"):
+        many = [dataclasses.replace(three.vehicles[0], name=name)] * MAX_VEHICLES
+        colours = vehicle_colours(many)
+        assert len(colours) == MAX_VEHICLES
+        for i in range(len(colours)):
+            for j in range(i):
+                assert not colours[i].resembles(colours[j]), (name, i, j)
+
+
+def test_three_vehicle_overlay_draws_every_vehicle_by_name(parked):
+    scenario, forward, evidence = parked
+    fig = rest_overlay_figure(scenario, forward, evidence=evidence)
+    patches = patches_by_gid(fig)
+    colours = vehicle_colours(scenario.vehicles)
+    motion = forward.motion
+    for i, (key, vehicle) in enumerate(zip(scenario.names, scenario.vehicles, strict=True)):
+        sim = patches[f"simulated_rest_{key}"]
+        expected = body_polygon(vehicle, motion.rest_position_m[i], motion.rest_heading_rad[i])
+        np.testing.assert_allclose(sim.get_xy()[:4], expected, atol=1e-9)
+        np.testing.assert_allclose(sim.get_facecolor()[:3], to_rgb(colours[i].face))
+        measured = patches[f"measured_rest_{key}"].get_xy()[:4]
+        cm, heading = pose_from_evidence(vehicle, evidence[i])
+        np.testing.assert_allclose(measured, body_polygon(vehicle, cm, heading), atol=1e-9)
+    # the pair where the crash puts it, dashed; the van where it was parked, dotted
+    for key, vc in zip(scenario.pair, forward.crash.vehicles(), strict=True):
+        patch = patches[f"at_impact_{key}"]
+        expected = body_polygon(scenario.vehicle(key), vc.position_m, vc.heading_rad)
+        np.testing.assert_allclose(patch.get_xy()[:4], expected, atol=1e-9)
+        assert patch.get_linestyle() == "--"
+    van = scenario.pre_impact.others["van"]
+    parked_at = patches["pre_impact_van"]
+    expected = body_polygon(scenario.vehicle("van"), van.position_m, math.radians(van.heading_deg))
+    np.testing.assert_allclose(parked_at.get_xy()[:4], expected, atol=1e-9)
+    assert parked_at.get_linestyle() == ":" and parked_at.get_hatch()
+    assert "at_impact_van" not in patches and "pre_impact_A" not in patches
+    # one tyre set for each measured and each simulated rest outline
+    wheels = [p for p in fig.axes[0].patches if p.get_facecolor()[:3] == to_rgb(WHEEL_COLOUR)]
+    assert len(wheels) == 3 * 2 * 4
+    # the CM paths, one per vehicle
+    lines = {line.get_label(): line for line in fig.axes[0].get_lines()}
+    for i, key in enumerate(scenario.names):
+        np.testing.assert_allclose(
+            lines[f"{key} CM path"].get_xydata(), motion.trajectory.position_m[:, i]
+        )
+    # the legend names every vehicle once per thing drawn, the pair's arrows only
+    labels = labels_of(fig)
+    for key in scenario.names:
+        for what in ("measured rest", "CM path", "simulated rest"):
+            assert labels.count(f"{key} {what}") == 1, (key, what)
+    assert "A (grey estate) at impact" in labels and "B (blue compact) at impact" in labels
+    assert "van (white panel van, parked) standing at impact" in labels
+    for key in scenario.pair:
+        assert f"{key} delta-V" in labels and f"{key} pre-impact velocity" in labels
+    assert not any(t.startswith("van ") and ("delta-V" in t or "velocity" in t) for t in labels)
+    # vehicle by vehicle: all of A's entries, then B's, then the van's
+    shared = [t for t in labels if t == "collision place" or "secondary impact" in t]
+    assert labels[-len(shared) :] == shared
+    owners = [
+        next(k for k in ("van", "A", "B") if t.startswith(k)) for t in labels if t not in shared
+    ]
+    assert owners == sorted(owners, key=scenario.names.index)
+    # the severity of the primary impact: its two vehicles only
+    box = next(t.get_text() for t in fig.axes[0].texts if "delta-V" in t.get_text())
+    assert "A: delta-V" in box and "B: delta-V" in box and "van" not in box
+
+
+def test_overlay_marks_each_reported_secondary_impact(parked):
+    scenario, forward, evidence = parked
+    # whatever the engine reports is listed, numbered in time order
+    reported = secondary_impacts(forward.motion)
+    labels = labels_of(rest_overlay_figure(scenario, forward, evidence=evidence))
+    for k, impact in enumerate(reported[:SECONDARY_IMPACTS_LISTED]):
+        assert f"{k + 1}: {secondary_impact_label(impact, scenario.names)}" in labels
+    assert any("secondary impact" in t for t in labels) == bool(reported)
+    # two impacts, as the engine reports them: B into the van, then A into B again
+    times = forward.motion.trajectory.time_s
+    t1, t2 = float(times[len(times) // 4]), float(times[len(times) // 2])
+    hit = with_secondary_impacts(forward, secondary(t2, (0, 1), 800.0), secondary(t1, (1, 2)))
+    fig = rest_overlay_figure(scenario, hit, evidence=evidence)
+    ax = fig.axes[0]
+    labels = labels_of(fig)
+    first = f"1: secondary impact B-van at {t1:.2f} s (1.50 kN s)"
+    second = f"2: secondary impact A-B at {t2:.2f} s (0.80 kN s)"
+    assert labels[-2:] == [first, second]
+    patches = patches_by_gid(fig)
+    markers = {line.get_gid(): line for line in ax.get_lines() if line.get_gid()}
+    numbers = {t.get_gid(): t for t in ax.texts if t.get_gid()}
+    pos, heading = poses_at(forward.motion.trajectory, t1)
+    outlines = []
+    for i, key in ((1, "B"), (2, "van")):
+        outline = body_polygon(scenario.vehicles[i], pos[i], heading[i])
+        np.testing.assert_allclose(patches[f"secondary_impact_0_{key}"].get_xy()[:4], outline)
+        outlines.append(outline)
+    assert {g for g in patches if g.startswith("secondary_impact_1_")} == {
+        "secondary_impact_1_A",
+        "secondary_impact_1_B",
+    }
+    # the marker sits where the two outlines are closest, its number beside it
+    point = markers["secondary_impact_0"].get_xydata()[0]
+    np.testing.assert_allclose(point, contact_point(*outlines))
+    assert numbers["secondary_impact_0_number"].get_text() == "1"
+    np.testing.assert_allclose(numbers["secondary_impact_0_number"].xy, point)
+    assert numbers["secondary_impact_1_number"].get_text() == "2"
+    assert "secondary_impact_1" in markers
+
+
+def test_overlay_lists_the_first_secondary_impacts_and_counts_the_rest(parked):
+    scenario, forward, evidence = parked
+    times = forward.motion.trajectory.time_s
+    many = [secondary(float(times[k]), (1, 2)) for k in range(1, 8)]
+    fig = rest_overlay_figure(scenario, with_secondary_impacts(forward, *many), evidence=evidence)
+    labels = [t for t in labels_of(fig) if "secondary impact" in t]
+    assert len(labels) == SECONDARY_IMPACTS_LISTED + 1
+    assert labels[-1] == f"{SECONDARY_IMPACTS_LISTED + 1} to 7: 3 later secondary impacts"
+    markers = [line for line in fig.axes[0].get_lines() if line.get_marker() == "X"]
+    assert len(markers) == 7 + 1  # one each, and the legend's for the later ones
+    outlines = [g for g in patches_by_gid(fig) if g.startswith("secondary_impact_")]
+    assert len(outlines) == 2 * SECONDARY_IMPACTS_LISTED
+
+
+def test_contact_point_is_the_middle_of_the_closest_points():
+    square = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+    np.testing.assert_allclose(contact_point(square, square + np.array([3.0, 0.5])), [1.5, 0.25])
+    np.testing.assert_allclose(contact_point(square + np.array([0.0, 2.4]), square), [0.0, 1.2])
+
+
+def test_three_vehicle_video_frame_draws_every_vehicle(parked):
+    scenario, forward, evidence = parked
+    renderer = MotionRenderer(scenario, forward, evidence=evidence, size=(640, 360), dpi=50)
+    tr = forward.motion.trajectory
+    assert [b.get_gid() for b in renderer.bodies] == ["vehicle_A", "vehicle_B", "vehicle_van"]
+    for f in (0, len(tr.time_s) // 3, len(tr.time_s) - 1):
+        t = float(tr.time_s[f])
+        for text in renderer.ax.texts:  # the names, to see the outlines beneath
+            text.set_visible(False)
+        frame = renderer.draw(t).copy()
+        pos, heading = renderer.pose(t)
+        for i, (key, vehicle) in enumerate(zip(scenario.names, scenario.vehicles, strict=True)):
+            np.testing.assert_allclose(
+                renderer.bodies[i].get_xy()[:4], body_polygon(vehicle, pos[i], heading[i])
+            )
+            assert shows_vehicle(frame, renderer, pos[i], heading[i], scenario, i, atol=3), (key, t)
+    # three filled outlines with four tyres each, three measured rest outlines
+    ax = renderer.ax
+    bodies = [p for p in ax.patches if tuple(p.get_edgecolor()) == (0.0, 0.0, 0.0, 1.0)]
+    assert bodies == renderer.bodies
+    colours = vehicle_colours(scenario.vehicles)
+    assert [to_hex(b.get_facecolor()) for b in bodies] == [c.face for c in colours]
+    wheels = [p for p in ax.patches if p.get_facecolor()[:3] == to_rgb(WHEEL_COLOUR)]
+    assert len(wheels) == 3 * 4
+    ghosts = {p.get_gid() for p in ax.patches if (p.get_gid() or "").startswith("measured")}
+    assert ghosts == {"measured_rest_A", "measured_rest_B", "measured_rest_van"}
+    # where the van stood: a dashed outline (the pair starts from the impact)
+    van = scenario.pre_impact.others["van"]
+    start = renderer.starts["van"]
+    expected = body_polygon(scenario.vehicle("van"), van.position_m, math.radians(van.heading_deg))
+    np.testing.assert_allclose(start.get_xy()[:4], expected, atol=1e-9)
+    assert set(renderer.starts) == {"van"}
+    # each name beside its outline, once, and a legend line for each vehicle
+    texts = [t.get_text() for t in ax.texts]
+    legend = [t.get_text() for t in renderer.fig.legends[0].get_texts()]
+    for i, (key, vehicle) in enumerate(zip(scenario.names, scenario.vehicles, strict=True)):
+        assert texts.count(vehicle.name) == 1, vehicle.name
+        assert legend.count(f"{key} measured rest") == 1
+        line = next(t for t in legend if t.startswith(f"{vehicle.name}: "))
+        assert line == vehicle_summary(i, scenario, forward)
+    van_line = next(t for t in legend if t.startswith("van (white panel van, parked): "))
+    assert "standing before impact" in van_line
+    names = ("A (grey estate)", "B (blue compact)")
+    for key, state in zip(names, scenario.pre_impact.states(), strict=True):
+        line = next(t for t in legend if t.startswith(f"{key}: "))
+        assert f": {state.speed_kmh:.1f} km/h before impact" in line
+
+
+@pytest.mark.parametrize(("size", "layout"), [((1920, 1080), "columns"), ((320, 240), "rows")])
+def test_three_vehicle_legend_keeps_each_vehicle_together(parked, size, layout):
+    """A column per vehicle (measured rest above its summary) where that fits the frame,
+    else a row per vehicle."""
+    scenario, forward, evidence = parked
+    renderer = MotionRenderer(scenario, forward, evidence=evidence, size=size, dpi=100)
+    renderer.draw(0.0)
+    legend = renderer.fig.legends[0]
+    canvas = renderer.canvas.get_renderer()
+    boxes = {t.get_text(): t.get_window_extent(canvas) for t in legend.get_texts()}
+    assert len(boxes) == 6
+    rows = set()
+    for i, key in enumerate(scenario.names):
+        ghost = boxes[f"{key} measured rest"]
+        summary = boxes[vehicle_summary(i, scenario, forward)]
+        same_column = ghost.x0 == pytest.approx(summary.x0) and ghost.y0 > summary.y0
+        same_row = ghost.y0 == pytest.approx(summary.y0) and ghost.x1 < summary.x0
+        assert same_column if layout == "columns" else same_row, key
+        rows.add(round(ghost.y0))
+    assert len(rows) == (1 if layout == "columns" else 3)
+    if layout == "columns":
+        assert legend.get_window_extent(canvas).width <= size[0]
+
+
+def test_video_marks_a_secondary_impact_while_it_happens(parked):
+    scenario, forward, _ = parked
+    t0 = float(forward.motion.trajectory.time_s[len(forward.motion.trajectory.time_s) // 4])
+    renderer = MotionRenderer(
+        scenario, with_secondary_impacts(forward, secondary(t0, (1, 2))), size=(320, 240), dpi=40
+    )
+    marker = next(
+        line for line in renderer.ax.get_lines() if line.get_gid() == "secondary_impact_0"
+    )
+    renderer.draw(max(0.0, t0 - 0.1))
+    assert not marker.get_visible() and "secondary" not in renderer.label.get_text()
+    renderer.draw(t0 + 0.1)
+    assert marker.get_visible() and "secondary impact B-van" in renderer.label.get_text()
+    renderer.draw(t0 + SECONDARY_MARK_S + 0.1)
+    assert not marker.get_visible()
+
+
+def test_three_vehicle_video_decodes_showing_every_vehicle(parked, tmp_path):
+    scenario, forward, evidence = parked
+    renderer = MotionRenderer(scenario, forward, evidence=evidence, size=(320, 240), dpi=40)
+    path = tmp_path / "three.mp4"
+    n = render_video(renderer, path, fps=10, speed=1.0, hold_s=0.2)
+    reader = imageio_ffmpeg.read_frames(str(path))
+    assert tuple(reader.__next__()["size"]) == (320, 240)
+    frames = [np.frombuffer(f, dtype=np.uint8).reshape(240, 320, 3) for f in reader]
+    assert len(frames) == n
+    renderer.draw(0.0)
+    pos, heading = renderer.pose(0.0)
+    for i in range(3):
+        assert shows_vehicle(frames[0], renderer, pos[i], heading[i], scenario, i, atol=40), i
+
+
+def test_a_forward_run_of_other_vehicles_is_refused(parked, rear):
+    scenario, _, _ = parked
+    _, forward = rear
+    with pytest.raises(ValueError, match="vehicles"):
+        MotionRenderer(scenario, forward, size=(64, 48), dpi=20)
+    with pytest.raises(ValueError, match="vehicles"):
+        rest_overlay_figure(scenario, forward)
+
+
+def test_reconstruction_figures_of_three_vehicles(parked, tmp_path):
+    """What `reconstruct` writes for a three-vehicle case: both PNGs, the overlay with all."""
+    from pymrecon.plot.report import write_reconstruction_figures
+
+    scenario, forward, _ = parked
+    best = types.SimpleNamespace(
+        impact=scenario.impact, forward=forward, fitness_mm=12.3, values={}
+    )
+    result = types.SimpleNamespace(
+        scenario=scenario,
+        best=best,
+        logbook=[{"gen": 0, "best": 50.0, "mean": 80.0}, {"gen": 1, "best": 12.3, "mean": 40.0}],
+        settings=types.SimpleNamespace(threshold_mm=10.0),
+    )
+    paths = write_reconstruction_figures(result, tmp_path)
+    assert [p.name for p in paths] == ["convergence.png", "rest_overlay.png"]
+    for path in paths:
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -9,11 +9,14 @@ import json
 import shutil
 
 import imageio_ffmpeg
+import numpy as np
 import pytest
+from matplotlib.colors import to_rgb
 
 from pymrecon.cli import main
 from pymrecon.inference.genes import GeneSpace
 from pymrecon.io.scenario_file import load_scenario
+from pymrecon.plot.drawing import vehicle_colours
 
 from .conftest import SCENARIOS
 
@@ -135,3 +138,31 @@ def test_an_older_run_without_a_hash_renders_with_one_warning(capsys, tmp_path):
     assert len(lines) == 1 and lines[0].startswith("pymrecon: warning: ")
     assert "cannot check" in lines[0]
     assert (tmp_path / "old.gif").read_bytes()[:6] == b"GIF89a"
+
+
+def test_a_three_vehicle_scenario_renders_every_vehicle(capsys, tmp_path):
+    """pushed_into_parked: A, B and a parked van, each drawn in its own colour."""
+    scenario = load_scenario(SCENARIOS / "pushed_into_parked.toml")
+    target = tmp_path / "three.mp4"
+    code, out, err = render(
+        capsys,
+        SCENARIOS / "pushed_into_parked.toml",
+        "--out",
+        target,
+        "--size",
+        "320x240",
+        "--fps",
+        "5",
+        "--quiet",
+    )
+    assert code == 0, err
+    assert out.startswith(f"wrote {target} ")
+    reader = imageio_ffmpeg.read_frames(str(target))
+    assert tuple(reader.__next__()["size"]) == (320, 240)
+    first = np.frombuffer(next(reader), dtype=np.uint8).reshape(240, 320, 3).astype(float)
+    reader.close()
+    # each vehicle's fill colour covers a vehicle's worth of the first frame (a 320 x 240
+    # frame shows a car as some 500 pixels)
+    for colour in vehicle_colours(scenario.vehicles):
+        fill = 255 * np.array(to_rgb(colour.face))
+        assert (np.abs(first - fill).max(axis=-1) < 10).sum() > 300, colour.face

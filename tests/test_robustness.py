@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from pymrecon.algorithms.ga import SearchSettings
 from pymrecon.core.impact import ImpactStatus, solve_impact
 from pymrecon.errors import InputError
-from pymrecon.inference.problem import PENALTY_MM, ReconstructionProblem
+from pymrecon.inference.problem import ReconstructionProblem
 from pymrecon.io.checkpoint import CHECKPOINT_NAME
 from pymrecon.io.results import EXECUTION_KEY
 from pymrecon.io.scenario_file import load_scenario, scenario_from_dict
@@ -130,7 +130,8 @@ def test_ctrl_c_ends_the_generation_and_leaves_a_usable_checkpoint(tmp_path, uni
         ("{not json", "corrupt checkpoint (not valid JSON)"),
         ('{"format": "something-else"}', "not a pymrecon checkpoint"),
         (
-            '{"format": "pymrecon-checkpoint", "version": 1, "fingerprint": "x", "state": {}}',
+            '{"format": "pymrecon-checkpoint", "version": 3, "fingerprint": '
+            '{"scenario": "x", "settings": {}, "genes": []}, "state": {}}',
             "written for another scenario or other search settings",
         ),
     ],
@@ -174,16 +175,16 @@ def test_a_killed_worker_does_not_lose_the_run(tmp_path, monkeypatch):
     clean = reconstruct(scenario, cfg, workers=2).to_dict()
     marker = tmp_path / "kill-one-worker"
     marker.write_text("")
-    original = ReconstructionProblem._scored_many  # what every evaluation of a chunk calls
+    original = ReconstructionProblem.evaluate_many  # what every evaluation of a chunk calls
 
-    def dying(self, vectors, placed):
+    def dying(self, vectors, placed=False):
         try:
             marker.unlink()  # the first chunk after the marker appears kills its worker
         except FileNotFoundError:
             return original(self, vectors, placed)
         os._exit(1)
 
-    monkeypatch.setattr(ReconstructionProblem, "_scored_many", dying)
+    monkeypatch.setattr(ReconstructionProblem, "evaluate_many", dying)
     faulty = reconstruct(scenario, cfg, workers=2).to_dict()
     assert not marker.exists()  # a worker really died
     clean.pop(EXECUTION_KEY)
@@ -191,7 +192,7 @@ def test_a_killed_worker_does_not_lose_the_run(tmp_path, monkeypatch):
     assert faulty == clean
 
 
-def test_thousands_of_random_gene_vectors_give_finite_fitness():
+def test_thousands_of_random_gene_vectors_give_finite_evaluations():
     rng = np.random.default_rng(2024)
     total = 0
     for name in ("oblique_lateral", "oblique_rear", "intersection_side"):
@@ -199,9 +200,17 @@ def test_thousands_of_random_gene_vectors_give_finite_fitness():
         low, high = problem.space.low, problem.space.high
         vectors = (low + rng.random((700, len(low))) * (high - low)).tolist()
         vectors += [low.tolist(), high.tolist()]  # the corners of the box too
-        fitness = np.array(problem.evaluate_many(vectors))
-        assert np.all(np.isfinite(fitness)) and np.all(fitness >= 0)
-        assert np.any(fitness < PENALTY_MM)
+        evaluations = problem.evaluate_many(vectors)
+        physical = [e for e in evaluations if e.physical]
+        others = [e for e in evaluations if not e.physical]
+        objectives = np.array([e.objective for e in physical])
+        residuals = np.array([e.residuals for e in physical])
+        assert np.all(np.isfinite(objectives)) and np.all(objectives >= 0)
+        assert np.all(np.isfinite(residuals)) and residuals.shape[1] == 4
+        violations = np.array([e.violation for e in others])
+        assert np.all(np.isfinite(violations)) and np.all(violations > 0)
+        assert all(e.reason and e.objective == np.inf and not e.residuals for e in others)
+        assert any(e.at_rest for e in physical) and others  # both kinds
         total += len(vectors)
     assert total >= 2000
 

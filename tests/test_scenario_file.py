@@ -223,7 +223,8 @@ def test_write_evidence_builds_a_synthetic_case_that_round_trips(tmp_path):
     )
     # writing twice changes nothing
     once = target.read_text()
-    write_evidence(target, scenario.evidence, note=" from [pre_impact], dt = 0.002 s")
+    evidence = dict(zip(scenario.names, scenario.evidence, strict=True))
+    write_evidence(target, evidence, note=" from [pre_impact], dt = 0.002 s")
     assert target.read_text() == once
 
 

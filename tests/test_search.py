@@ -1,4 +1,5 @@
-"""The genetic search: bounded operators, genes, penalties, determinism, recovery of a truth."""
+"""The genetic search: bounded operators, genes, ranks of non-physical candidates,
+determinism, recovery of a truth."""
 
 from __future__ import annotations
 
@@ -17,12 +18,13 @@ from hypothesis import strategies as st
 from pymrecon.algorithms.ga import SearchSettings
 from pymrecon.algorithms.operators import crossover_blend_bounded, mutate_gaussian_bounded, reflect
 from pymrecon.errors import InputError
+from pymrecon.inference.evaluation import Evaluation
 from pymrecon.inference.genes import GeneSpace, physical_values
-from pymrecon.inference.problem import PENALTY_MM, ReconstructionProblem
+from pymrecon.inference.problem import ReconstructionProblem
 from pymrecon.io.results import EXECUTION_KEY, read_logbook_csv
 from pymrecon.io.scenario_file import SEARCH_SETTINGS, load_scenario
 from pymrecon.model.scenario import Bound, SearchSpace
-from pymrecon.reconstruction import reconstruct
+from pymrecon.reconstruction import drive, reconstruct
 
 from .conftest import SCENARIOS
 
@@ -93,7 +95,7 @@ def test_gene_vector_round_trips_through_the_physical_state():
         physical_values(scenario.pre_impact, scenario.impact)
     )
     problem = ReconstructionProblem.from_scenario(scenario)
-    assert problem.evaluate(truth) < 0.01  # the truth reproduces the evidence
+    assert problem.evaluate(truth).objective < 0.01  # the truth reproduces the evidence
 
 
 def test_required_genes_and_evidence_are_demanded():
@@ -110,7 +112,7 @@ def test_scenario_search_settings_are_the_search_settings():
     assert set(SEARCH_SETTINGS) == set(SearchSettings.names())
 
 
-def test_infeasible_candidates_get_a_finite_graded_penalty():
+def test_infeasible_candidates_get_a_finite_graded_violation_and_rank_last():
     scenario = lateral()
     bounds = dict(scenario.search.bounds, impulse_ratio=Bound(-0.6, 0.6))
     problem = ReconstructionProblem.from_scenario(
@@ -123,9 +125,13 @@ def test_infeasible_candidates_get_a_finite_graded_penalty():
         v = truth.copy()
         v[i] = lam
         scores.append(problem.evaluate(v))
-    assert all(np.isfinite(scores))
-    assert scores[0] < PENALTY_MM <= scores[1] < scores[2] < scores[3]  # beyond lambda0, graded
-    assert PENALTY_MM <= scores[4] < scores[5]  # wrong sign, graded
+    assert all(np.isfinite(e.violation) for e in scores)
+    assert scores[0].at_rest and np.isfinite(scores[0].objective)
+    assert not any(e.physical for e in scores[1:]) and all(e.violation > 0 for e in scores[1:])
+    ranks = [e.rank for e in scores]
+    assert ranks[0] < ranks[1] < ranks[2] < ranks[3]  # beyond lambda0, graded
+    assert ranks[0] < ranks[4] < ranks[5]  # wrong sign, graded
+    assert "critical ratio" in scores[1].reason and "lambda0" in scores[4].reason
 
 
 def easy_case():
@@ -276,11 +282,12 @@ def test_scenario_script_builds_a_case_whose_truth_reproduces_its_evidence():
     problem = ReconstructionProblem.from_scenario(scenario)
     truth = problem.space.encode(scenario.pre_impact, scenario.impact)
     assert np.all(problem.space.low <= truth) and np.all(truth <= problem.space.high)
-    assert problem.evaluate(truth) < 1e-6
+    assert problem.evaluate(truth).objective < 1e-6
     result = reconstruct(
         scenario, SearchSettings(population=6, generations=1, elite=1, refine_evaluations=0)
     )
-    assert result.evaluations <= 6 + 5 and result.best.fitness_mm < PENALTY_MM
+    assert result.evaluations <= 6 + 5 and result.best.at_rest
+    assert np.isfinite(result.best.fitness_mm)
 
 
 def test_rank_sus_selection_gives_each_rank_its_expected_share():
@@ -292,45 +299,44 @@ def test_rank_sus_selection_gives_each_rank_its_expected_share():
     population = []
     for i, f in enumerate([5.0, 1.0, 3.0, 2.0, 4.0, 6.0]):
         ind = Individual([float(i)])
-        ind.fitness.values = (f,)
+        ind.fitness.values = (0, 0.0, f)  # at rest, physical, objective f
         population.append(ind)
     k = 60
     chosen = select_rank_sus(population, k, random.Random(4))
     assert len(chosen) == k
     weights = [1 / _math.sqrt(r + 1) for r in range(6)]
-    by_fitness = sorted(population, key=lambda ind: ind.fitness.values[0])
+    by_fitness = sorted(population, key=lambda ind: ind.fitness.values)
     for rank, ind in enumerate(by_fitness):
         expected = k * weights[rank] / sum(weights)
         count = sum(c is ind for c in chosen)
         assert _math.floor(expected) <= count <= _math.ceil(expected)
 
 
-def _fake_fitness(vectors):
-    """A cheap deterministic stand-in for the simulation (never below the threshold)."""
-    return [1000.0 + float(np.sum(np.square(v))) for v in vectors]
+def _fake_evaluations(vectors):
+    """A cheap deterministic stand-in for the simulation (never below the threshold):
+    every candidate physical and at rest, its objective 1000 + |v|^2."""
+    return [
+        Evaluation((), (), 0.0, "", False, 1000.0 + float(np.sum(np.square(v)))) for v in vectors
+    ]
 
 
 def test_repair_evaluates_only_physical_candidates_inside_the_bounds():
-    from pymrecon.algorithms.ga import run_ga
+    from pymrecon.algorithms.ga import GeneticAlgorithm
 
     problem = ReconstructionProblem.from_scenario(lateral())
     space = problem.space
     settings = SearchSettings(population=30, generations=2, elite=2, refine_evaluations=0)
     evaluated = []
 
-    def evaluate_many(vectors):
+    def evaluate(vectors):
         evaluated.extend(vectors)
-        return _fake_fitness(vectors)
+        return _fake_evaluations(vectors)
 
     def run(**overrides):
         evaluated.clear()
-        return run_ga(
-            space,
-            replace(settings, **overrides),
-            evaluate_many,
-            penalty_mm=PENALTY_MM,
-            feasible=problem.feasible_many,
-        )
+        ga = GeneticAlgorithm(space, replace(settings, **overrides), problem.feasible_many)
+        drive(ga, evaluate)
+        return ga
 
     plain = run(repair_tries=0)
     assert not all(problem.feasible(v) for v in evaluated)  # the repair has work to do
@@ -342,24 +348,24 @@ def test_repair_evaluates_only_physical_candidates_inside_the_bounds():
 
 
 def test_resume_with_repair_continues_as_the_uninterrupted_run():
-    from pymrecon.algorithms.ga import run_ga
+    from pymrecon.algorithms.ga import GeneticAlgorithm
 
     problem = ReconstructionProblem.from_scenario(lateral())
     settings = SearchSettings(population=20, generations=3, elite=2, repair_tries=20)
     snapshots = []
 
-    def run(**kwargs):
-        return run_ga(
-            problem.space,
-            settings,
-            _fake_fitness,
-            penalty_mm=PENALTY_MM,
-            feasible=problem.feasible_many,
-            **kwargs,
-        )
+    def new():
+        return GeneticAlgorithm(problem.space, settings, problem.feasible_many)
 
-    whole = run(on_generation=lambda snap: snapshots.append(json.loads(json.dumps(snap))))
-    resumed = run(resume=snapshots[1])
+    whole = new()
+    drive(
+        whole,
+        _fake_evaluations,
+        checkpoint=lambda: snapshots.append(json.loads(json.dumps(whole.state_dict()))),
+    )
+    resumed = new()
+    resumed.load_state_dict(snapshots[1])
+    drive(resumed, _fake_evaluations)
     assert [list(ind) for ind in resumed.population] == [list(ind) for ind in whole.population]
     assert resumed.feasibility_checks == whole.feasibility_checks > 0
     assert resumed.evaluations == whole.evaluations

@@ -365,21 +365,58 @@ def test_write_evidence_writes_the_time_step_that_produced_it(capsys, tmp_path):
     assert "total station" in path.read_text()  # the measured file is untouched
 
 
-# Item 17 (part): two vehicles ----------------------------------------------------------
+# Item 17 (part), now issue 13: any number of vehicles, by name -------------------------
 
 
-@pytest.mark.parametrize("table", ["vehicles", "pre_impact", "evidence", "search.bounds"])
-def test_a_third_vehicle_is_refused_saying_two_are_supported(table):
+@pytest.mark.parametrize("table", ["pre_impact", "evidence", "search.bounds"])
+def test_a_table_of_a_vehicle_that_is_not_in_vehicles_is_refused_naming_it(table):
     data = data_of("oblique_lateral")
     node = data
     for key in table.split("."):
         node = node[key]
     node["C"] = dict(node["B"])
     error = refused(data)
-    assert str(error) == (
-        f"case.toml: {table}.C: pymrecon supports two vehicles, A and B, for now "
-        "(a third vehicle is not supported)"
-    )
+    assert str(error) == f"case.toml: {table}.C: 'C' is not a vehicle of [vehicles] (A, B)"
+
+
+def test_a_third_vehicle_is_accepted_and_its_missing_tables_are_named():
+    data = data_of("oblique_lateral")
+    data["vehicles"]["C"] = dict(data["vehicles"]["B"])
+    assert str(refused(data)) == "case.toml: evidence.C: is required"
+    data["evidence"]["C"] = {"front_m": [30.0, 0.0], "rear_m": [26.0, 0.0]}
+    error = str(refused(data))
+    assert error.startswith("case.toml: pre_impact.C: is missing")
+    data["pre_impact"]["C"] = {"position_m": [28.0, 0.0], "heading_deg": 0.0}
+    from pymrecon.inference.genes import GeneSpace
+
+    with pytest.raises(InputError, match=r"search\.bounds\.C\.x_m: is required"):
+        GeneSpace.from_scenario(scenario_from_dict(data, "case.toml"))
+    data["search"]["bounds"]["C"] = {"x_m": [28.0, 28.0], "y_m": [0.0, 0.0], "heading_deg": 0.0}
+    scenario = scenario_from_dict(data, "case.toml")
+    assert scenario.names == ("A", "B", "C") and scenario.others == ("C",)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (
+            lambda d: d["search"]["bounds"]["A"].update(x_m=[0.0, 1.0]),
+            "search.bounds.A.x_m: unknown key",
+        ),
+        (
+            lambda d: d["impact"].update(pair=["A", "Z"]),
+            "impact.pair: 'Z' is not a vehicle (vehicles: A, B)",
+        ),
+        (
+            lambda d: d["vehicles"].update({"2van": dict(d["vehicles"]["B"])}),
+            "vehicles.2van: '2van' is not a vehicle name",
+        ),
+    ],
+)
+def test_vehicle_names_genes_and_the_pair_are_checked(change, message):
+    data = data_of("oblique_lateral")
+    change(data)
+    assert message in str(refused(data))
 
 
 def test_vehicles_resting_engaged_and_crushed_faces_are_accepted():

@@ -26,10 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from pymrecon.algorithms.ga import SearchSettings, run_ga
-from pymrecon.inference.problem import PENALTY_MM, ReconstructionProblem
+from pymrecon.algorithms.ga import GeneticAlgorithm, SearchSettings
+from pymrecon.inference.problem import ReconstructionProblem
 from pymrecon.io.scenario_file import load_scenario
-from pymrecon.reconstruction import chunked_evaluator, settings_from_scenario
+from pymrecon.parallel.runner import BatchEvaluator, ExecutorRunner, SerialRunner
+from pymrecon.reconstruction import drive, settings_from_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -57,13 +58,18 @@ def search_generations(problem, population):
 
     def record(vectors):
         batches.append(vectors)
-        return problem.evaluate_placed_many(vectors)
+        return problem.evaluate_many(vectors, placed=True)
 
     settings = settings_from_scenario(
         problem.scenario, seed=1, population=population, refine_evaluations=0
     )
-    run_ga(problem.space, settings, record, penalty_mm=PENALTY_MM, feasible=problem.feasible_many)
+    drive(GeneticAlgorithm(problem.space, settings, problem.feasible_many), record)
     return batches
+
+
+def physical(evaluations) -> int:
+    """How many of the evaluations were simulated (their impact physical)."""
+    return sum(e.physical for e in evaluations)
 
 
 REPEATS = 5
@@ -126,26 +132,26 @@ def main() -> None:
         f"dt {scenario.simulation.dt_s * 1000:g} ms, {os.cpu_count()} cores"
     )
     first = kinds["first generation (uniform)"][0]
-    n_first = sum(f < PENALTY_MM for f in problem.evaluate_many(first))  # also compiles
+    n_first = physical(problem.evaluate_many(first))  # also compiles
     single = n_first / timed(problem.evaluate_each, [first])
     print(f"one-candidate path: {single:.0f} simulations/s")
     spaces = args.spaces
-    serial = chunked_evaluator(problem, None, spaces)
+    serial = BatchEvaluator(problem, SerialRunner(), spaces)
     with ProcessPoolExecutor(max_workers=2) as pool:
-        parallel = chunked_evaluator(problem, pool, spaces)
+        parallel = BatchEvaluator(problem, ExecutorRunner(pool, 2), spaces)
         parallel(first)  # start the workers
         for kind, batches in kinds.items():
-            physical = sum(sum(f < PENALTY_MM for f in problem.evaluate_many(b)) for b in batches)
+            simulated = sum(physical(problem.evaluate_many(b)) for b in batches)
             one_space = timed(problem.evaluate_many, batches)
             halves = timed(serial, batches)
             two = timed(parallel, batches)
             ceiling = machine_ceiling(pool, problem, batches)
             print(
-                f"{kind}: {physical} physical of {sum(map(len, batches))}\n"
-                f"  batched, all in one space, one process: {physical / one_space:6.0f} /s\n"
-                f"  batched in {spaces} spaces, one process:      {physical / halves:6.0f} /s\n"
-                f"  the {spaces} spaces on 2 worker processes:    {physical / two:6.0f} /s "
-                f"({physical / two / 2:.0f} /s per core), speed-up {halves / two:.2f}x over "
+                f"{kind}: {simulated} physical of {sum(map(len, batches))}\n"
+                f"  batched, all in one space, one process: {simulated / one_space:6.0f} /s\n"
+                f"  batched in {spaces} spaces, one process:      {simulated / halves:6.0f} /s\n"
+                f"  the {spaces} spaces on 2 worker processes:    {simulated / two:6.0f} /s "
+                f"({simulated / two / 2:.0f} /s per core), speed-up {halves / two:.2f}x over "
                 f"the {spaces} spaces in one process, {one_space / two:.2f}x over one space\n"
                 f"  this machine's ceiling for 2 processes: {ceiling:.2f}x (two independent "
                 f"copies of the one-space evaluation at once)"

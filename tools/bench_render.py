@@ -3,7 +3,8 @@
     python tools/bench_render.py [--scenario scenarios/oblique_rear.toml] [--out /tmp/bench.mp4]
 
 The scenario's post-impact motion is stretched to 5 s of video (150 frames, no hold), and
-the process and its ffmpeg child are pinned to one CPU.
+the process and its ffmpeg child are pinned to one CPU. Any number of vehicles: a frame
+draws each one (scenarios/pushed_into_parked.toml has three), so the time grows with them.
 """
 
 from __future__ import annotations
@@ -40,8 +41,9 @@ def main() -> None:
     frames = render_video(renderer, args.out, fps=args.fps, speed=speed, hold_s=0.0)
     wall = time.perf_counter() - start
     print(
-        f"{frames} frames of 1280x720 at {args.fps:g} fps ({frames / args.fps:.1f} s clip) "
-        f"in {wall:.2f} s on one core: {frames / wall:.1f} frames/s -> {args.out}"
+        f"{frames} frames of 1280x720 at {args.fps:g} fps ({frames / args.fps:.1f} s clip), "
+        f"{len(scenario.names)} vehicles ({', '.join(scenario.names)}), in {wall:.2f} s on one "
+        f"core: {frames / wall:.1f} frames/s -> {args.out}"
     )
 
 

@@ -21,7 +21,6 @@ from pathlib import Path
 from typing import Any
 
 from pymrecon.algorithms.ga import SearchSettings
-from pymrecon.inference.problem import PENALTY_MM
 from pymrecon.io.scenario_file import load_scenario
 from pymrecon.reconstruction import reconstruct, settings_from_scenario
 
@@ -73,7 +72,8 @@ def main() -> None:
                 ),
             )
             wall = time.perf_counter() - start
-            physical = sum(row[len(result.space)] < PENALTY_MM for row in last["cache"])
+            n = len(result.space)  # a cache row: the genes, then the evaluation
+            physical = sum(row[n]["violation"] == 0 for row in last["cache"])
             err = result.truth_error()
             rows.append((result.best.fitness_mm, result.evaluations, physical))
             print(

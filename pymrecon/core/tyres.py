@@ -1,17 +1,16 @@
-"""Locked-wheel tyre friction and aerodynamic drag of sliding vehicles (paper section 2.4).
+"""Tyre and aerodynamic helpers of sliding vehicles (paper section 2.4), plain numpy.
 
-Plain numpy on arrays of N bodies. Each of the four wheels carries Coulomb friction
-mu*m*g/4 opposite to the velocity of its contact point. Near standstill the force is capped
-at what would stop the wheel's contact point within one step (a quarter of the effective
-mass there, 1 / (1/m + |r|^2/J)), so a vehicle comes to a clean rest instead of jittering.
-
-:func:`chassis_forces` and :func:`at_rest` are the readable statement of the physics; the
-simulation runs the compiled per-step kernel (pymrecon.core.kernel), which the tests hold
-to them. The constants (wheel positions, cap masses, aero coefficients, the yaw
-deceleration of a spin) are computed here for both.
+The wheel geometry, the cap mass near standstill, the yaw deceleration of a spin on locked
+wheels and the paper's linearised aerodynamic damping are computed here for the tyre models
+(pymrecon.core.tyre_models, one module a model: the locked wheels are
+pymrecon.core.tyre_models.locked) and the motion model. :func:`chassis_forces` and
+:func:`at_rest` are the readable statement of what the compiled per-step kernel
+(pymrecon.core.kernel) does to each body, and the tests hold the kernel to them.
 """
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -77,46 +76,26 @@ def wheel_cap_mass(mass: ArrayLike, inertia: ArrayLike, wheels_local: ArrayLike)
 
 
 def chassis_forces(
-    angle: Array,
-    velocity: Array,
-    yaw_rate: Array,
-    wheels_local: Array,
-    wheel_friction: Array,
-    wheel_cap_mass: Array,
-    aero: Array,
-    dt: float,
+    model: Any, k: NDArray[Any], angle: Array, velocity: Array, yaw_rate: Array
 ) -> tuple[Array, Array]:
-    """Net force (global frame, N) and yaw torque (N m) on each body.
+    """Net force (global frame, N) and yaw torque (N m) on each body: its tyres (the
+    ``reference`` of its tyre model ``model``, a pymrecon.core.tyre_models.TyreModel) and
+    the linear aerodynamic damping of its record's ``aero`` field (b_Ax, b_Ay in N s/m
+    along the body axes, b_Az in N m s).
 
-    ``angle`` (N,) rad, ``velocity`` (N, 2) m/s global, ``yaw_rate`` (N,) rad/s,
-    ``wheels_local`` (N, 4, 2) m, ``wheel_friction`` (N,) the sliding force of one wheel
-    mu*m*g/4 (N), ``wheel_cap_mass`` (N, 4) from :func:`wheel_cap_mass` (kg), ``aero``
-    (N, 3) b_Ax, b_Ay (N s/m), b_Az (N m s), ``dt`` the step (s).
-
-    Planar vectors are handled as complex numbers x + iy (a rotation by theta is a product
-    with e^(i theta), omega x r is i omega r): the same arithmetic in fewer numpy calls.
+    ``k`` (N,) the bodies' constants records (pymrecon.core.kernel.constants_dtype),
+    ``angle`` (N,) rad, ``velocity`` (N, 2) m/s global, ``yaw_rate`` (N,) rad/s. This is the
+    readable statement of the compiled kernel's forces (pymrecon.core.kernel.step).
     """
-    turn = np.exp(1j * angle)  # (N,)
-    arm = (wheels_local[..., 0] + 1j * wheels_local[..., 1]) * turn[:, None]  # global (N, 4)
-    v = velocity[:, 0] + 1j * velocity[:, 1]
-    contact = v[:, None] + 1j * yaw_rate[:, None] * arm  # contact-point velocities (N, 4)
-    speed = np.abs(contact)
-    # Coulomb friction per unit contact speed, capped near rest at what stops the point
-    # within one step: min(F / |v|, m_cap / dt). (1e-300 keeps a resting wheel at 0 / 0.)
-    scale = np.minimum(wheel_friction[:, None] / (speed + 1e-300), wheel_cap_mass / dt)
-    wheel_force = -scale * contact
-    # the four wheels added in one fixed order, whatever the shape of the batch
-    wheel_torque = (arm.conj() * wheel_force).imag
-    torque = ((wheel_torque[:, 0] + wheel_torque[:, 1]) + wheel_torque[:, 2]) + wheel_torque[:, 3]
-    body_v = v * turn.conj()  # u + i v in the body frame
+    force, torque = model.reference(k, angle, velocity, yaw_rate)
+    aero = k["aero"]
+    turn = np.exp(1j * angle)
+    body_v = (velocity[:, 0] + 1j * velocity[:, 1]) * turn.conj()  # u + i v, body frame
     aero_force = -(aero[:, 0] * body_v.real + 1j * (aero[:, 1] * body_v.imag)) * turn
-    total = (
-        ((wheel_force[:, 0] + wheel_force[:, 1]) + wheel_force[:, 2]) + wheel_force[:, 3]
-    ) + aero_force
-    force = np.empty((len(angle), 2))
-    force[:, 0] = total.real
-    force[:, 1] = total.imag
-    return force, torque - aero[:, 2] * yaw_rate
+    total = np.empty_like(force)
+    total[:, 0] = force[:, 0] + aero_force.real
+    total[:, 1] = force[:, 1] + aero_force.imag
+    return total, torque - aero[:, 2] * yaw_rate
 
 
 def at_rest(

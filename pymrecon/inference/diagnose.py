@@ -1,7 +1,7 @@
 """Why no candidate within the bounds is a physical impact, in terms of the bounds.
 
 Used when a search finds no physical candidate in its initial population (after the
-repair's redraws): rather than searching penalties, the run stops and names the bounds to
+repair's redraws): rather than ranking non-physical candidates only, the run stops and names the bounds to
 change. Candidates are drawn within the bounds (a generator of its own: the search's is
 untouched) and their impacts tallied by reason; then each quantity in turn is given its
 whole physical range, the others kept within their bounds, and those that let physical
@@ -35,7 +35,7 @@ SAMPLES = 2000
 
 def _statuses(scenario: Scenario, space: GeneSpace, vectors: np.ndarray) -> list[ImpactStatus]:
     decoded = [space.decode(v) for v in vectors]
-    crashes = collide_many(scenario.vehicles, [p for p, _ in decoded], [i for _, i in decoded])
+    crashes = collide_many(scenario.pair_vehicles, [p for p, _ in decoded], [i for _, i in decoded])
     return [c.status for c in crashes]
 
 
@@ -63,6 +63,8 @@ def explain_no_physical_impact(scenario: Scenario, space: GeneSpace, seed: int =
     fixed = [n for n in sorted(space.fixed) if n in bounds or n in ("restitution", "impulse_ratio")]
     helps = []
     for name in (*space.names, *fixed):
+        if name.partition(".")[0] in space.others:
+            continue  # a vehicle outside the primary impact: it does not change the impact
         quantity = name.rpartition(".")[2]
         if quantity == "part_m":
             key = name.partition(".")[0]

@@ -14,48 +14,51 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pymrecon.errors import InputError
+from pymrecon.model.quantities import QUANTITIES, gene_field, unit_of
 from pymrecon.model.scenario import (
-    VEHICLE_KEYS,
     Bound,
+    FreeState,
     ImpactModel,
     PreImpact,
     Scenario,
     VehicleState,
 )
 
-#: Genes every reconstruction needs bounds for (a fixed value is [v, v]).
+#: Genes of a two-vehicle reconstruction (A and B) that need bounds (a fixed value is [v, v]).
 REQUIRED_GENES = (
     "collision_x_m",
     "collision_y_m",
-    *(f"{k}.{g}" for k in VEHICLE_KEYS for g in ("speed_kmh", "heading_deg", "part_m")),
+    *(f"{k}.{g}" for k in ("A", "B") for g in ("speed_kmh", "heading_deg", "part_m")),
 )
-#: Optional genes; when absent they are fixed at 0 (motion) or at the [impact] values.
 STIFFNESS_GENES = ("stiffness_a_npm", "stiffness_b_npm2")
-OPTIONAL_GENES = (
-    *(f"{k}.{g}" for k in VEHICLE_KEYS for g in ("sideslip_deg", "yaw_rate_degps")),
-    "restitution",
-    "impulse_ratio",
-    *(f"{k}.{g}" for k in VEHICLE_KEYS for g in STIFFNESS_GENES),
-)
-ALL_GENES = REQUIRED_GENES + OPTIONAL_GENES
-
-UNITS = {
-    "collision_x_m": "m",
-    "collision_y_m": "m",
-    "restitution": "",
-    "impulse_ratio": "",
-    "speed_kmh": "km/h",
-    "heading_deg": "deg",
-    "part_m": "m",
-    "sideslip_deg": "deg",
-    "yaw_rate_degps": "deg/s",
-    "stiffness_a_npm": "N/m",
-    "stiffness_b_npm2": "N/m^2",
-}
+#: Genes of the primary pair that are optional, in their place in a gene vector.
+_PAIR_MOTION = ("sideslip_deg", "yaw_rate_degps")
 
 
-def unit_of(name: str) -> str:
-    return UNITS[name.rpartition(".")[2]]
+def scenario_genes(scenario: Scenario) -> tuple[list[str], list[str]]:
+    """The genes of a scenario that need bounds, and the others, each in the order of a
+    gene vector (the quantities come from pymrecon.model.quantities): the case's and the
+    primary pair's first, in the order two-vehicle reconstructions have always had, then
+    each other vehicle's."""
+    pair, others = scenario.pair, scenario.others
+
+    def genes(role: str, keys: tuple[str, ...], required: bool, skip: tuple[str, ...] = ()):
+        return [
+            f"{key}.{q.name}" if key else q.name
+            for key in keys
+            for q in QUANTITIES
+            if role in q.roles and (role in q.required) == required and q.name not in skip
+        ]
+
+    required = genes("case", ("",), True) + genes("pair", pair, True)
+    optional = (
+        [f"{k}.{g}" for k in pair for g in _PAIR_MOTION]
+        + genes("case", ("",), False)
+        + [f"{k}.{g}" for k in pair for g in STIFFNESS_GENES]
+    )
+    required += genes("other", others, True)
+    optional += genes("other", others, False)
+    return required, optional
 
 
 @dataclass(frozen=True)
@@ -79,12 +82,15 @@ class GeneSpace:
     fixed: dict[str, float]
     impact: ImpactModel
     perimeters_m: dict[str, float]  #: outline perimeter of each vehicle, for part genes
+    pair: tuple[str, str] = ("A", "B")  #: the vehicles of the primary impact
+    others: tuple[str, ...] = ()  #: every other vehicle
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> GeneSpace:
         bounds: dict[str, Bound] = dict(scenario.search.bounds) if scenario.search else {}
         where = scenario.source
-        for name in REQUIRED_GENES:
+        required, optional = scenario_genes(scenario)
+        for name in required:
             if name not in bounds:
                 raise InputError(
                     f"search.bounds.{_toml_name(name)}",
@@ -95,7 +101,7 @@ class GeneSpace:
             "restitution": scenario.impact.restitution,
             "impulse_ratio": scenario.impact.impulse_ratio,
         }
-        for key, crush in zip(VEHICLE_KEYS, scenario.crush or (), strict=False):
+        for key, crush in zip(scenario.pair, scenario.crush or (), strict=False):
             for gene in STIFFNESS_GENES:
                 name = f"{key}.{gene}"
                 value = getattr(crush, gene)
@@ -108,7 +114,7 @@ class GeneSpace:
                 if value is not None:
                     defaults[name] = value
         genes, fixed = [], {}
-        for name in ALL_GENES:
+        for name in (*required, *optional):
             if name in bounds and bounds[name].high > bounds[name].low:
                 b = bounds[name]
                 genes.append(Gene(name, b.low, b.high, b.likely, b.spread))
@@ -119,9 +125,9 @@ class GeneSpace:
         if not genes:
             raise InputError("search.bounds", "every quantity is fixed: nothing to search", where)
         perimeters = {
-            k: v.perimeter_m for k, v in zip(VEHICLE_KEYS, scenario.vehicles, strict=True)
+            k: v.perimeter_m for k, v in zip(scenario.pair, scenario.pair_vehicles, strict=True)
         }
-        return cls(tuple(genes), fixed, scenario.impact, perimeters)
+        return cls(tuple(genes), fixed, scenario.impact, perimeters, scenario.pair, scenario.others)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -155,9 +161,19 @@ class GeneSpace:
                 sideslip_deg=v[f"{k}.sideslip_deg"],
                 yaw_rate_degps=v[f"{k}.yaw_rate_degps"],
             )
-            for k in VEHICLE_KEYS
+            for k in self.pair
         ]
-        pre = PreImpact((v["collision_x_m"], v["collision_y_m"]), states[0], states[1])
+        others = {
+            k: FreeState(
+                position_m=(v[f"{k}.x_m"], v[f"{k}.y_m"]),
+                heading_deg=v[f"{k}.heading_deg"],
+                speed_kmh=v[f"{k}.speed_kmh"],
+                sideslip_deg=v[f"{k}.sideslip_deg"],
+                yaw_rate_degps=v[f"{k}.yaw_rate_degps"],
+            )
+            for k in self.others
+        }
+        pre = PreImpact((v["collision_x_m"], v["collision_y_m"]), states[0], states[1], others)
         impact = replace(
             self.impact, restitution=v["restitution"], impulse_ratio=v["impulse_ratio"]
         )
@@ -168,7 +184,7 @@ class GeneSpace:
     ) -> NDArray[np.float64]:
         """The gene vector of a physical state (the inverse of :meth:`decode`); ``others``
         gives genes that are not part of it (crush stiffness), by name."""
-        v = physical_values(pre, impact) | (others or {})
+        v = physical_values(pre, impact, self.pair) | (others or {})
         out = []
         for gene in self.genes:
             if gene.name not in v:
@@ -186,7 +202,7 @@ def truth_outside_bounds(scenario: Scenario, space: GeneSpace) -> list[str]:
     (the search cannot find such a truth; worth a warning, not an error)."""
     if scenario.pre_impact is None:
         return []
-    known = physical_values(scenario.pre_impact, scenario.impact)
+    known = physical_values(scenario.pre_impact, scenario.impact, scenario.pair)
     unknown = {g.name: g.low for g in space.genes if g.name not in known}  # stiffness
     truth = space.encode(scenario.pre_impact, scenario.impact, unknown)
     where = f"{scenario.source}: " if scenario.source else ""
@@ -223,17 +239,24 @@ def genes_at_bounds(space: GeneSpace, vector: NDArray[np.float64] | list[float])
     return out
 
 
-def physical_values(pre: PreImpact, impact: ImpactModel) -> dict[str, float]:
-    """Every gene quantity of a physical state, by gene name."""
+def physical_values(
+    pre: PreImpact, impact: ImpactModel, pair: tuple[str, str] = ("A", "B")
+) -> dict[str, float]:
+    """Every gene quantity of a physical state, by gene name (the primary impact between
+    the vehicles named ``pair``)."""
     out = {
         "collision_x_m": float(pre.collision_place_m[0]),
         "collision_y_m": float(pre.collision_place_m[1]),
         "restitution": impact.restitution,
         "impulse_ratio": impact.impulse_ratio,
     }
-    for key, state in zip(VEHICLE_KEYS, pre.states(), strict=True):
+    for key, state in zip(pair, pre.states(), strict=True):
         for g in ("speed_kmh", "heading_deg", "part_m", "sideslip_deg", "yaw_rate_degps"):
             out[f"{key}.{g}"] = float(getattr(state, g))
+    for key, free in pre.others.items():
+        out[f"{key}.x_m"], out[f"{key}.y_m"] = map(float, free.position_m)
+        for g in ("heading_deg", "speed_kmh", "sideslip_deg", "yaw_rate_degps"):
+            out[f"{key}.{g}"] = float(getattr(free, g))
     return out
 
 
@@ -241,8 +264,4 @@ def _outside(value: float, gene: Gene) -> float:
     return max(gene.low - value, value - gene.high, 0.0)
 
 
-def _toml_name(gene: str) -> str:
-    key, _, name = gene.rpartition(".")
-    if name == "part_m":
-        name = "collided_part"
-    return f"{key}.{name}" if key else name
+_toml_name = gene_field  # the name in a scenario file's [search.bounds]

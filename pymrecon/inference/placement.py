@@ -7,6 +7,10 @@ is a vehicle's face, which turns with it). So one simulation also tells the rest
 of every shifted and turned copy of the candidate: the search can take the best copy
 inside the bounds for free (a Lamarckian step; see :mod:`pymrecon.core.rigid_fit`). With a
 contact normal fixed in the global frame only the shift is used.
+
+A vehicle outside the primary impact (a parked car) stands where it stands: moving the
+collision place would move the crash relative to it, so placement does not apply to such
+scenes (:attr:`Placement.applies`); their candidates are evaluated as drawn.
 """
 
 from __future__ import annotations
@@ -19,10 +23,7 @@ from numpy.typing import NDArray
 
 from pymrecon.core.rigid_fit import best_rigid_fit, rotate
 from pymrecon.inference.genes import GeneSpace
-from pymrecon.model.scenario import VEHICLE_KEYS, RestEvidence
-
-HEADINGS = tuple(f"{k}.heading_deg" for k in VEHICLE_KEYS)
-
+from pymrecon.model.scenario import RestEvidence
 
 COLLISION_PLACE = ("collision_x_m", "collision_y_m")
 
@@ -32,25 +33,42 @@ class Placement:
     """Which genes move a candidate rigidly, and the measured rest points to fit."""
 
     space: GeneSpace
-    target_m: NDArray[np.float64]  #: (4, 2) measured rest markers, vehicle by vehicle
+    target_m: NDArray[np.float64]  #: (2N, 2) measured rest markers, vehicle by vehicle
     #: gene index of the collision place's x and y (None: fixed, never shifted)
     place_genes: tuple[int | None, int | None]
     heading_genes: tuple[int, ...]  #: both headings' gene indices, or () when no turn
+    #: Why placement does not apply ("" when it does).
+    why_not: str = ""
+
+    @property
+    def applies(self) -> bool:
+        return not self.why_not
 
     @classmethod
     def of(cls, space: GeneSpace, evidence: Sequence[RestEvidence]) -> Placement:
         names = space.names
         x, y = (names.index(n) if n in names else None for n in COLLISION_PLACE)
-        turns = isinstance(space.impact.contact_normal, str) and all(h in names for h in HEADINGS)
-        headings = tuple(names.index(h) for h in HEADINGS) if turns else ()
+        headings_of = tuple(f"{k}.heading_deg" for k in space.pair)
+        turns = isinstance(space.impact.contact_normal, str) and all(
+            h in names for h in headings_of
+        )
+        headings = tuple(names.index(h) for h in headings_of) if turns else ()
         target = np.array([p for e in evidence for p in e.points()], dtype=float)
-        return cls(space, target, (x, y), headings)
+        why = (
+            f"placement does not apply: {', '.join(space.others)} stand(s) outside the primary "
+            "impact, so moving the collision place would move the crash relative to them"
+            if space.others
+            else ""
+        )
+        return cls(space, target, (x, y), headings, why)
 
     def place(
         self, markers_m: NDArray[np.float64], vectors: Sequence[Sequence[float]]
     ) -> tuple[NDArray[np.float64], list[list[float]]]:
-        """Rest markers (K, 2, 2, 2) and gene vectors of K candidates, moved to their best
-        placement within the bounds."""
+        """Rest markers (K, N, 2, 2) and gene vectors of K candidates, moved to their best
+        placement within the bounds (as given where placement does not apply)."""
+        if not self.applies:
+            return markers_m, [list(v) for v in vectors]
         vec = np.array(vectors, dtype=float)
         k = len(vec)
         low, high = self.space.low, self.space.high
@@ -69,7 +87,7 @@ class Placement:
             for i in self.heading_genes:
                 turn_low = np.maximum(turn_low, np.radians(low[i] - vec[:, i]))
                 turn_high = np.minimum(turn_high, np.radians(high[i] - vec[:, i]))
-        points = markers_m.reshape(k, 4, 2)
+        points = markers_m.reshape(k, -1, 2)
         turn, shift, _ = best_rigid_fit(
             points, self.target_m, pivot, turn_low, turn_high, shift_low, shift_high
         )

@@ -1,9 +1,12 @@
-"""The reconstruction problem: a gene vector in, the paper's fitness (mm) out.
+"""The reconstruction problem: a gene vector in, an :class:`Evaluation` record out.
 
-A candidate whose impact is not physical gets a finite penalty that grows with how far it
-is from physical, so the search still ranks it (never NaN, never an exception). The
-problem is a small picklable object: any ``concurrent.futures`` executor can evaluate
-chunks of candidates with :meth:`ReconstructionProblem.evaluate_many`.
+A candidate whose impact is not physical gets a record with its constraint violation (how
+far it is from physical, :func:`infeasibility`) and its reason, and no residuals: the
+search still ranks it (never NaN, never an exception). A physical candidate gets its
+residuals (each marker's distance to its measured rest position, and the crush terms) and
+the objective computed from them (by default the paper's fitness, mm). The problem is a
+small picklable object: any runner can evaluate chunks of candidates with
+:meth:`ReconstructionProblem.evaluate_many` in another process.
 """
 
 from __future__ import annotations
@@ -14,30 +17,23 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from numpy.typing import NDArray
 
 from pymrecon.core.impact import ImpactStatus
 from pymrecon.errors import InputError
-from pymrecon.forward import (
-    ForwardResult,
-    body_starts,
-    marker_errors_mm,
-    rest_markers,
-    run_forward,
-)
+from pymrecon.forward import ForwardResult, run_forward, run_many
+from pymrecon.inference.evaluation import Evaluation, Objective, PaperFitness, residual_names
 from pymrecon.inference.genes import GeneSpace
 from pymrecon.inference.placement import Placement
 from pymrecon.model.scenario import RestEvidence, Scenario
-from pymrecon.motion.pymunk.batched import simulate_many
 from pymrecon.physics.crash import Crash, collide_many
 from pymrecon.physics.severity import VehicleCrush, crush_of
 
-#: Fitness of a non-physical candidate, mm (10 km: worse than any rest error in a scene),
-#: times (1 + its violation).
-PENALTY_MM = 1.0e7
-
 
 def infeasibility(crash: Crash) -> float:
-    """How far a non-physical impact is from physical (dimensionless, >= 0)."""
+    """How far a non-physical impact is from physical (>= 0; m/s for contact points that
+    are not closing, m for a geometry with a CM on the wrong side of the contact plane,
+    else dimensionless)."""
     sol = crash.solution
     lam = crash.impulse_ratio
     lam0 = float(sol.critical_ratio)
@@ -56,53 +52,83 @@ def infeasibility(crash: Crash) -> float:
     return 1.0
 
 
+def paper_fitness(scenario: Scenario) -> PaperFitness:
+    """The paper's fitness (mm) over the residuals of ``scenario``, with its crush weights."""
+    return PaperFitness(
+        markers=2 * len(scenario.names),
+        crush=scenario.crush is not None,
+        energy_weight_mm_per_kj=scenario.crush_weight_mm_per_kj,
+        force_weight_mm_per_kn=scenario.crush_force_weight_mm_per_kn,
+    )
+
+
 @dataclass(frozen=True)
 class ReconstructionProblem:
-    """Scenario, gene space and evidence: everything a worker needs to score candidates."""
+    """Scenario, gene space, evidence and objective: everything a worker needs to
+    evaluate candidates. ``objective`` (None: :func:`paper_fitness` of the scenario)
+    turns a physical candidate's residuals into the number the search minimises."""
 
     scenario: Scenario
     space: GeneSpace
-    evidence: tuple[RestEvidence, RestEvidence]
+    evidence: tuple[RestEvidence, ...]
+    objective: Objective = None  # type: ignore[assignment]  # set in __post_init__
+
+    def __post_init__(self) -> None:
+        if self.objective is None:
+            object.__setattr__(self, "objective", paper_fitness(self.scenario))
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario) -> ReconstructionProblem:
+    def from_scenario(
+        cls, scenario: Scenario, objective: Objective | None = None
+    ) -> ReconstructionProblem:
         if scenario.evidence is None:
             raise InputError(
                 "evidence", "a reconstruction needs the measured rest positions", scenario.source
             )
-        return cls(scenario, GeneSpace.from_scenario(scenario), scenario.evidence)
+        return cls(scenario, GeneSpace.from_scenario(scenario), scenario.evidence, objective)  # type: ignore[arg-type]
 
     @cached_property
     def placement(self) -> Placement:
         return Placement.of(self.space, self.evidence)
 
+    @cached_property
+    def residual_names(self) -> tuple[str, ...]:
+        """The residual components, in order: each vehicle's front and rear marker (mm),
+        then with crush evidence the energy (kJ) and force (kN) mismatches."""
+        return residual_names(self.scenario.names, self.scenario.crush is not None)
+
+    @cached_property
+    def _measured_m(self) -> NDArray[np.float64]:
+        """The measured rest markers (N vehicles, 2 markers, 2), m."""
+        return np.array([e.points() for e in self.evidence], dtype=float)
+
+    # -- one candidate -----------------------------------------------------------------
+
     def forward(self, vector: Sequence[float]) -> ForwardResult:
         pre, impact = self.space.decode(vector)
-        s = self.scenario
-        return run_forward(s.vehicles, pre, impact, s.scene, s.simulation)
+        return run_forward(self.scenario, pre, impact)
 
-    def score(self, result: ForwardResult, vector: Sequence[float]) -> float:
-        """The fitness (mm) of a candidate's forward result."""
+    def evaluation_of(self, result: ForwardResult, vector: Sequence[float]) -> Evaluation:
+        """The evaluation of a candidate's forward result."""
         if not result.feasible or result.motion is None or result.markers_rest_m is None:
-            return PENALTY_MM * (1.0 + infeasibility(result.crash))
-        return self.score_rest(
+            return Evaluation.not_physical(infeasibility(result.crash), result.crash.reason)
+        return self._rest_evaluation(
             result.markers_rest_m, result.motion.time_limit_reached, result.crash, vector
         )
 
-    def score_rest(
-        self,
-        markers: np.ndarray,
-        time_limit_reached: bool,
-        crash: Crash,
-        vector: Sequence[float],
-    ) -> float:
-        """The paper's fitness of simulated rest markers (mm), with the crush-energy term
-        when the scenario has crush evidence; a run still moving at the time limit is
-        penalised, its positions are not rest positions."""
-        rest = float(np.sqrt(np.sum(marker_errors_mm(markers, self.evidence) ** 2)))
-        energy = self.energy_term_mm(crash, vector)
-        fitness = math.hypot(rest, energy) if energy else rest
-        return PENALTY_MM + fitness if time_limit_reached else fitness
+    def evaluate(self, vector: Sequence[float]) -> Evaluation:
+        """The evaluation of one candidate (the one-candidate path)."""
+        return self.evaluation_of(self.forward(vector), vector)
+
+    def evaluate_each(self, vectors: Sequence[Sequence[float]]) -> list[Evaluation]:
+        """Candidates evaluated one by one (the one-candidate path)."""
+        return [self.evaluate(v) for v in vectors]
+
+    # -- the residuals -----------------------------------------------------------------
+
+    def marker_distances_mm(self, markers: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Each marker's distance to its measured rest position (..., N, 2 markers), mm."""
+        return 1000.0 * np.sqrt(np.sum((markers - self._measured_m) ** 2, axis=-1))
 
     def crush(
         self, vector: Sequence[float], crash: Crash | None = None
@@ -111,29 +137,50 @@ class ReconstructionProblem:
         direction correction of ``crash``), or None without crush evidence."""
         if self.scenario.crush is None:
             return None
-        return crush_of(self.scenario.crush, crash, self.space.values(vector))
+        return crush_of(self.scenario.crush, crash, self.space.values(vector), self.scenario.pair)
 
-    def energy_term_mm(self, crash: Crash, vector: Sequence[float]) -> float:
-        """The crush evidence in mm: the hypotenuse of weight (mm/kJ) x |impact energy -
-        crush energy of both vehicles| (kJ) and force weight (mm/kN) x |difference of the
-        two peak crush forces| (kN); 0 without crush evidence."""
+    def crush_residuals(self, crash: Crash, vector: Sequence[float]) -> tuple[float, float] | None:
+        """(energy mismatch kJ, force mismatch kN): the energy the impact dissipates minus
+        the crush energy of both vehicles, and the first vehicle's peak crush force minus
+        the second's; None without crush evidence."""
         both = self.crush(vector, crash)
         if both is None:
-            return 0.0
-        s = self.scenario
+            return None
         mismatch_j = crash.energy_dissipated_j - sum(v.energy_j for v in both)
-        energy_mm = s.crush_weight_mm_per_kj * abs(mismatch_j) / 1000.0
-        if not s.crush_force_weight_mm_per_kn:
-            return energy_mm
-        force_kn = abs(both[0].peak_force_n - both[1].peak_force_n) / 1000.0
-        return math.hypot(energy_mm, s.crush_force_weight_mm_per_kn * force_kn)
+        return mismatch_j / 1000.0, (both[0].peak_force_n - both[1].peak_force_n) / 1000.0
+
+    def energy_term_mm(self, crash: Crash, vector: Sequence[float]) -> float:
+        """The crush evidence in mm, as the paper's fitness weighs it (0 without crush
+        evidence): see :meth:`pymrecon.inference.evaluation.PaperFitness.crush_mm`."""
+        crush = self.crush_residuals(crash, vector)
+        if crush is None:
+            return 0.0
+        return paper_fitness(self.scenario).crush_mm(*crush)
+
+    def _rest_evaluation(
+        self,
+        markers: NDArray[np.float64],
+        time_limit_reached: bool,
+        crash: Crash,
+        vector: Sequence[float],
+        moved: Sequence[float] | None = None,
+    ) -> Evaluation:
+        residuals = self.marker_distances_mm(markers).ravel().tolist()
+        crush = self.crush_residuals(crash, vector)
+        if crush is not None:
+            residuals += crush
+        return Evaluation.physical_rest(
+            self.residual_names, residuals, self.objective, time_limit_reached, moved
+        )
+
+    # -- many candidates ---------------------------------------------------------------
 
     def feasible_many(self, vectors: Sequence[Sequence[float]]) -> list[bool]:
         """Whether each candidate's impact is physical (analytic, all at once: nothing is
         simulated)."""
         decoded = [self.space.decode(v) for v in vectors]
         crashes = collide_many(
-            self.scenario.vehicles, [pre for pre, _ in decoded], [imp for _, imp in decoded]
+            self.scenario.pair_vehicles, [pre for pre, _ in decoded], [imp for _, imp in decoded]
         )
         return [c.feasible for c in crashes]
 
@@ -141,59 +188,37 @@ class ReconstructionProblem:
         """Whether one candidate's impact is physical."""
         return self.feasible_many([vector])[0]
 
-    def evaluate(self, vector: Sequence[float]) -> float:
-        """Fitness of one candidate, mm."""
-        return self.score(self.forward(vector), vector)
+    def evaluate_many(
+        self, vectors: Sequence[Sequence[float]], placed: bool = False
+    ) -> list[Evaluation]:
+        """Evaluations of a chunk of candidates, their motions simulated together in one
+        Pymunk space (the unit of work a runner sends to a worker); equal to
+        :meth:`evaluate_each` to rounding.
 
-    def evaluate_each(self, vectors: Sequence[Sequence[float]]) -> list[float]:
-        """Fitness of candidates one by one (the one-candidate path)."""
-        return [self.evaluate(v) for v in vectors]
-
-    def evaluate_many(self, vectors: Sequence[Sequence[float]]) -> list[float]:
-        """Fitness of a chunk of candidates, their motions simulated together in one Pymunk
-        space (the unit of work sent to an executor); equal to :meth:`evaluate_each` to
-        rounding."""
-        return [fitness for fitness, _ in self._scored_many(vectors, placed=False)]
-
-    def evaluate_placed_many(
-        self, vectors: Sequence[Sequence[float]]
-    ) -> list[tuple[float, list[float]]]:
-        """Like :meth:`evaluate_many`, each candidate first moved to the collision place
-        and common heading turn, within the bounds, whose rest positions fit the evidence
-        best (see :mod:`pymrecon.inference.placement`; no further simulation). Returns the
-        fitness and the moved gene vector of each candidate."""
-        return self._scored_many(vectors, placed=True)
-
-    def _scored_many(
-        self, vectors: Sequence[Sequence[float]], placed: bool
-    ) -> list[tuple[float, list[float]]]:
-        s = self.scenario
+        With ``placed`` (where :attr:`placement` applies) each physical candidate is first
+        moved to the collision place and common heading turn, within the bounds, whose
+        rest positions fit the evidence best (see :mod:`pymrecon.inference.placement`; no
+        further simulation), evaluated there, and its record's ``moved`` holds the moved
+        gene vector."""
         decoded = [self.space.decode(v) for v in vectors]
-        impacts = [impact for _, impact in decoded]
-        crashes = collide_many(s.vehicles, [pre for pre, _ in decoded], impacts)
-        physical = [i for i, c in enumerate(crashes) if c.feasible]
-        rests = simulate_many(
-            [tuple(body_starts(s.vehicles, crashes[i])) for i in physical],  # type: ignore[misc]
-            s.scene,
-            s.simulation,
-            contact_restitution=[impacts[i].restitution for i in physical],
-            contact_friction=[impacts[i].secondary_friction for i in physical],
-        )
+        rests = run_many(self.scenario, [pre for pre, _ in decoded], [imp for _, imp in decoded])
         out = [
-            (PENALTY_MM * (1.0 + infeasibility(c)), list(v))
-            for c, v in zip(crashes, vectors, strict=True)
+            Evaluation.not_physical(infeasibility(r.crash), r.crash.reason)
+            if r.markers_m is None
+            else None
+            for r in rests
         ]
-        if not rests:
-            return out
-        all_markers = rest_markers(
-            s.vehicles,
-            np.stack([r.rest_position_m for r in rests]),
-            np.stack([r.rest_heading_rad for r in rests]),
-        )
-        moved = [list(vectors[i]) for i in physical]
-        if placed:
-            all_markers, moved = self.placement.place(all_markers, moved)
-        for i, rest, markers, vector in zip(physical, rests, all_markers, moved, strict=True):
-            fitness = self.score_rest(markers, rest.time_limit_reached, crashes[i], vector)
-            out[i] = (fitness, vector)
-        return out
+        physical = [i for i, r in enumerate(rests) if r.markers_m is not None]
+        if not physical:
+            return out  # type: ignore[return-value]
+        all_markers = np.stack([rests[i].markers_m for i in physical])  # type: ignore[misc]
+        moved: list[list[float]] | list[None] = [list(vectors[i]) for i in physical]
+        place = placed and self.placement.applies
+        if place:
+            all_markers, moved = self.placement.place(all_markers, moved)  # type: ignore[arg-type]
+        for i, markers, vector in zip(physical, all_markers, moved, strict=True):
+            rest = rests[i]
+            out[i] = self._rest_evaluation(
+                markers, rest.time_limit_reached, rest.crash, vector, vector if place else None
+            )
+        return out  # type: ignore[return-value]

@@ -7,25 +7,39 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from pymrecon.forward import ForwardResult
-from pymrecon.inference.genes import GeneSpace, genes_at_bounds, truth_outside_bounds, unit_of
-from pymrecon.inference.problem import PENALTY_MM
+from pymrecon.inference.evaluation import Evaluation
+from pymrecon.inference.genes import GeneSpace, genes_at_bounds, truth_outside_bounds
+from pymrecon.model.quantities import unit_of
 from pymrecon.model.scenario import ImpactModel, Scenario
 from pymrecon.model.settings import SearchSettings
 
 
 @dataclass(frozen=True)
 class Solution:
-    """One candidate in physical terms."""
+    """One candidate in physical terms, with its evaluation (from the one-candidate
+    forward path: ``forward``)."""
 
     vector: tuple[float, ...]
     values: dict[str, float]  #: every gene quantity, searched or fixed, by name
     impact: ImpactModel
     forward: ForwardResult
-    fitness_mm: float
+    evaluation: Evaluation
+
+    @property
+    def fitness_mm(self) -> float:
+        """The objective (the paper's fitness, mm); +inf when the impact is not physical."""
+        return self.evaluation.objective
 
     @property
     def physical(self) -> bool:
-        return self.fitness_mm < PENALTY_MM
+        """Whether its impact is physical (its vehicles may still move at the time limit:
+        see ``at_rest``)."""
+        return self.evaluation.physical
+
+    @property
+    def at_rest(self) -> bool:
+        """Physical, and its vehicles came to rest before the time limit."""
+        return self.evaluation.at_rest
 
 
 @dataclass(frozen=True)
@@ -47,8 +61,9 @@ class ReconstructionResult:
 
     @property
     def converged(self) -> bool:
-        """Whether the best solution is physical and at or below the stop threshold."""
-        return self.best.physical and self.best.fitness_mm <= self.settings.threshold_mm
+        """Whether the best solution is physical, came to rest, and is at or below the
+        stop threshold."""
+        return self.best.at_rest and self.best.fitness_mm <= self.settings.threshold_mm
 
     @property
     def genes_at_bounds(self) -> dict[str, str]:
@@ -65,8 +80,11 @@ class ReconstructionResult:
                 "resume the run to finish it"
             )
         if not best.physical:
-            out.append("no physical candidate was found: the best fitness is a penalty")
-        elif not self.converged:
+            out.append(
+                "no physical candidate was found: the best candidate's impact is not "
+                f"physical ({best.evaluation.reason})"
+            )
+        elif best.at_rest and not self.converged:
             out.append(
                 f"the search did not converge: the best fitness, {best.fitness_mm:.1f} mm, is "
                 f"above the stop threshold of {self.settings.threshold_mm:g} mm, so this "
@@ -76,7 +94,7 @@ class ReconstructionResult:
         if motion is not None and motion.time_limit_reached:
             out.append(
                 "the best solution's vehicles were still moving at the time limit: its rest "
-                "positions are not final"
+                "positions are not final, so the search did not converge"
             )
         genes = {g.name: g for g in self.space.genes}
         for name, side in self.genes_at_bounds.items():

@@ -4,9 +4,15 @@ JSON written atomically.
 Reading one checks that it belongs to this scenario and these search settings (and says
 which setting or which gene differs), then that its content is a state the search can
 resume: the types, vector lengths against the genes searched, gene values within their
-bounds, finite fitness values, the counts that must agree (generation and logbook rows,
-evaluations and cache, CMA-ES iterations) and the generators' and CMA-ES's states. Anything
-else is refused in one line naming the file and the field.
+bounds, evaluation records and ranks that are consistent (an impact that is not physical
+has no objective and no residuals, a physical one its residuals by name), the counts that
+must agree (generation and logbook rows, candidates counted in each row, evaluations and
+cache, CMA-ES iterations) and the generators' and CMA-ES's states. Anything else is
+refused in one line naming the file and the field.
+
+The state's layout is the reconstruction's (see pymrecon.reconstruction): the GA's
+``state_dict`` in the GA phase; in the refinement phase the GA's outcome, every logbook
+row so far and the refinement's ``state_dict``.
 """
 
 from __future__ import annotations
@@ -23,32 +29,46 @@ import numpy as np
 from deap import cma
 
 from pymrecon import __version__
-from pymrecon.algorithms.ga import LOGBOOK_COLUMNS
+from pymrecon.algorithms.cmaes import samples_per_iteration
+from pymrecon.algorithms.logbook import COUNT_COLUMNS, LOGBOOK_COLUMNS, OBJECTIVE_COLUMNS
 from pymrecon.errors import InputError
+from pymrecon.inference.evaluation import (
+    AT_REST,
+    NOT_PHYSICAL,
+    STILL_MOVING,
+    TIME_LIMIT,
+    Rank,
+    residual_names,
+)
 from pymrecon.inference.genes import GeneSpace
 from pymrecon.io.atomic import write_text_atomic
 from pymrecon.model.scenario import Scenario
 
 FORMAT = "pymrecon-checkpoint"
-#: 2: the fingerprint is a table (scenario hash, settings, genes); 1 was one hash (still read).
-VERSION = 2
+#: 3: candidates carry evaluation records and ranks (objective, violation, time limit)
+#: instead of penalised fitness values; 2 (a fingerprint table) and 1 (one hash) held
+#: those, which cannot be turned into ranks exactly: they are refused, saying so.
+VERSION = 3
 CHECKPOINT_NAME = "checkpoint.json"
 
 _MISSING = object()
-#: Larger values are no fitness (mm) of a run, and would overflow the population's mean.
+#: Larger values are no objective (mm) of a run, and would overflow the population's mean.
 _FITNESS_MAX = 1e100
+#: Keys of an evaluation record in the cache (pymrecon.inference.evaluation.to_json).
+_EVALUATION_KEYS = ("objective", "violation", "reason", "time_limit", "residuals", "moved")
 
 
 @dataclasses.dataclass(frozen=True)
 class Fingerprint:
     """What a checkpoint belongs to: the scenario's content, the search settings, and the
-    genes searched (name, low, high), which the saved vectors must fit."""
+    genes searched (name, low, high), which the saved vectors must fit; and the residual
+    names of the scenario's evaluations (which follow from its content: not written)."""
 
     #: sha256 of the scenario's content; its [search] settings aside (compared as settings)
     scenario: str
     settings: dict[str, Any]
     genes: tuple[tuple[str, float, float], ...]
-    legacy: str = ""  #: the single hash of scenario and settings of format version 1
+    residuals: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         genes = [list(g) for g in self.genes]
@@ -58,7 +78,6 @@ class Fingerprint:
 def fingerprint(scenario: Scenario, settings: Any) -> Fingerprint:
     """What a checkpoint belongs to: the scenario's content and the search settings."""
     content = dataclasses.replace(scenario, source=None)
-    legacy = _sha256(repr(content) + repr(settings))
     if content.search is not None:
         content = dataclasses.replace(
             content, search=dataclasses.replace(content.search, settings={})
@@ -66,7 +85,8 @@ def fingerprint(scenario: Scenario, settings: Any) -> Fingerprint:
     genes = tuple(
         (g.name, float(g.low), float(g.high)) for g in GeneSpace.from_scenario(scenario).genes
     )
-    return Fingerprint(_sha256(repr(content)), dataclasses.asdict(settings), genes, legacy)
+    residuals = residual_names(scenario.names, scenario.crush is not None)
+    return Fingerprint(_sha256(repr(content)), dataclasses.asdict(settings), genes, residuals)
 
 
 def write_checkpoint(path: str | Path, fingerprint_: Fingerprint, state: dict[str, Any]) -> None:
@@ -96,15 +116,21 @@ def read_checkpoint(path: str | Path, fingerprint_: Fingerprint) -> dict[str, An
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise InputError("--resume", "not a pymrecon checkpoint", where)
     version = data.get("version")
-    if type(version) is not int or version not in (1, VERSION):
+    if type(version) is not int or version != VERSION:
+        older = (
+            ": it holds penalised fitness values, which this version does not resume; "
+            "start in a new DIR"
+            if type(version) is int and version in (1, 2)
+            else ""
+        )
         raise InputError(
             "--resume",
             f"checkpoint format version {_show(version)} is not {VERSION} "
-            f"(written by pymrecon {_show(data.get('pymrecon_version'))})",
+            f"(written by pymrecon {_show(data.get('pymrecon_version'))}){older}",
             where,
         )
     try:
-        difference = _difference(data.get("fingerprint"), fingerprint_, version)
+        difference = _difference(data.get("fingerprint"), fingerprint_)
         if not difference:
             _State(fingerprint_).check(data.get("state"))
     except _Corrupt as exc:
@@ -135,10 +161,8 @@ def _g(x: float) -> str:
     return text if float(text) == x or not math.isfinite(x) else repr(float(x))
 
 
-def _difference(stored: Any, now: Fingerprint, version: int) -> str:
+def _difference(stored: Any, now: Fingerprint) -> str:
     """How the checkpoint's scenario or settings differ from these ('' if they do not)."""
-    if version == 1:
-        return "" if stored == now.legacy else "a format 1 checkpoint does not say which"
     stored = _dict(stored, "fingerprint")
     settings = _dict(stored.get("settings", _MISSING), "fingerprint.settings")
     changed = [
@@ -259,8 +283,9 @@ class _State:
         self.high = [g[2] for g in key.genes]
         self.n = len(key.genes)
         self.settings = key.settings
-        # CMA-ES samples per iteration, as refine_cmaes chooses them
-        self.lam = key.settings["refine_population"] or 2 * (4 + int(3 * math.log(self.n)))
+        self.residuals = list(key.residuals)
+        # CMA-ES samples per iteration, as the refinement chooses them
+        self.lam = samples_per_iteration(key.settings["refine_population"], self.n)
 
     def check(self, value: Any) -> None:
         state = _dict(value, "state")
@@ -272,7 +297,7 @@ class _State:
         else:
             _fail("phase", f'is {_show(phase)}, not "ga" or "refine"')
 
-    # -- rows of gene vectors ----------------------------------------------------------
+    # -- rows of gene vectors and their ranks ------------------------------------------
 
     def genes(self, values: list[Any], where: str, first: int = 0) -> list[float]:
         out = []
@@ -292,8 +317,31 @@ class _State:
     def fitness(self, value: Any, where: str) -> float:
         return _number(value, where, 0.0, _FITNESS_MAX)
 
-    def rows(self, value: Any, where: str, least: int, most: int) -> list[float]:
-        """Rows of genes then fitness (population, hall of fame); their fitness values."""
+    def rank(self, values: list[Any], at: list[str]) -> Rank:
+        """[objective or None, violation, time limit reached], found at ``at``: the
+        objective of a physical candidate, none of one that is not (violation > 0)."""
+        objective, violation, time_limit = values
+        fitness = None if objective is None else self.fitness(objective, at[0])
+        violation = _number(violation, at[1], 0.0)
+        if type(time_limit) is not bool:
+            _fail(at[2], "is missing or not true or false")
+        if violation > 0:
+            if fitness is not None:
+                _fail(at[0], "is given, but the impact is not physical (violation > 0)")
+            if time_limit:
+                _fail(at[2], "is true, but the impact is not physical (violation > 0)")
+            return (NOT_PHYSICAL, violation, math.inf)
+        if fitness is None:
+            _fail(at[0], "is missing, but the impact is physical (violation 0)")
+        return (STILL_MOVING if time_limit else AT_REST, 0.0, fitness)
+
+    def row_rank(self, values: list[Any], where: str, first: int) -> Rank:
+        """The rank of a row (see :meth:`rank`) from its entry ``first`` on."""
+        what = ("the fitness", "the violation", "time limit reached")
+        return self.rank(values, [f"{where}[{first + i}] ({w})" for i, w in enumerate(what)])
+
+    def rows(self, value: Any, where: str, least: int, most: int) -> list[Rank]:
+        """Rows of genes then rank (population, hall of fame); their ranks."""
         rows = _list(value, where)
         if not least <= len(rows) <= most:
             _fail(where, f"has {len(rows)} rows, {_limits(least, most)}")
@@ -301,13 +349,13 @@ class _State:
         for i, row in enumerate(rows):
             at = f"{where}[{i}]"
             row = _list(row, at)
-            if len(row) != self.n + 1:
-                _fail(at, f"has {max(len(row) - 1, 0)} genes, the scenario searches {self.n}")
+            if len(row) != self.n + 3:
+                _fail(at, f"has {max(len(row) - 3, 0)} genes, the scenario searches {self.n}")
             self.genes(row[: self.n], at)
-            out.append(self.fitness(row[self.n], f"{at}[{self.n}] (the fitness)"))
+            out.append(self.row_rank(row[self.n :], at, self.n))
         return out
 
-    def hall_of_fame(self, table: dict[str, Any], where: str) -> list[float]:
+    def hall_of_fame(self, table: dict[str, Any], where: str) -> list[Rank]:
         at = f"{where}.hall_of_fame"
         best = self.rows(table.get("hall_of_fame"), at, 1, self.settings["hall_of_fame_size"])
         for i in range(1, len(best)):
@@ -334,9 +382,20 @@ class _State:
             nevals = _int(row["nevals"], f"{at}.nevals", 0, most)
             if phase == "refine" and nevals != self.lam:
                 _fail(f"{at}.nevals", f"is {nevals}, not the {self.lam} samples of an iteration")
-            for column in ("best", "mean", "std", "worst"):
-                self.fitness(row[column], f"{at}.{column}")
-            _int(row["infeasible"], f"{at}.infeasible", 0, most)
+            counts = [_int(row[c], f"{at}.{c}", 0, most) for c in COUNT_COLUMNS]
+            if sum(counts) != most:
+                _fail(
+                    at,
+                    f"counts {sum(counts)} candidates ({', '.join(COUNT_COLUMNS)}), not {most}",
+                )
+            for column in OBJECTIVE_COLUMNS:
+                value = row[column]
+                if value is not None:
+                    self.fitness(value, f"{at}.{column}")
+                elif counts[0] and (column != "best" or phase == "ga"):
+                    _fail(f"{at}.{column}", "is missing, but candidates came to rest")
+                if value is not None and not counts[0] and (column != "best" or phase == "ga"):
+                    _fail(f"{at}.{column}", "is given, but no candidate came to rest")
             _number(row["elapsed_s"], f"{at}.elapsed_s", 0.0)
             if row["phase"] != phase:
                 _fail(f"{at}.phase", f"is {_show(row['phase'])}, not {_show(phase)}")
@@ -369,21 +428,26 @@ class _State:
         _get(table, "elapsed_s", where, _number, 0.0)
         return rows
 
-    # -- the GA's snapshot -------------------------------------------------------------
+    # -- the GA's state ----------------------------------------------------------------
 
     def ga(self, ga: dict[str, Any]) -> None:
         size = self.settings["population"]
         population = self.rows(ga.get("population"), "ga.population", size, size)
         self.hall_of_fame(ga, "ga")
         rows = self.ga_logbook(ga, "ga", "gen")
-        if rows[-1]["best"] != min(population):
+        at_rest = [r[2] for r in population if r[0] == AT_REST]
+        best = min(at_rest) if at_rest else None
+        if rows[-1]["best"] != best:
             _fail(
                 f"ga.logbook[{len(rows) - 1}].best",
-                f"is {_g(rows[-1]['best'])}, but the "
-                f"best of ga.population is {_g(min(population))}",
+                f"is {_show(rows[-1]['best'])}, but the best of ga.population that came to "
+                f"rest is {_show(best)}",
             )
         self.rng(ga.get("rng"), "ga.rng")
-        self.cache(_list(ga.get("cache", _MISSING), "ga.cache"), ga["evaluations"])
+        names = _list(ga.get("residual_names", _MISSING), "ga.residual_names")
+        if names not in ([], self.residuals):
+            _fail("ga.residual_names", f"are not this scenario's ({', '.join(self.residuals)})")
+        self.cache(_list(ga.get("cache", _MISSING), "ga.cache"), ga["evaluations"], bool(names))
 
     def rng(self, value: Any, where: str) -> None:
         version, words, gauss = _list(value, where, 3)
@@ -397,27 +461,49 @@ class _State:
         except (TypeError, ValueError, OverflowError) as exc:
             _fail(where, f"is not a state of Python's generator ({exc})")
 
-    def cache(self, rows: list[Any], evaluations: int) -> None:
+    def cache(self, rows: list[Any], evaluations: int, named: bool) -> None:
         n, seen = self.n, set()
         for i, row in enumerate(rows):
             at = f"ga.cache[{i}]"
             row = _list(row, at)
-            if len(row) not in (n + 1, 2 * n + 1):
-                _fail(
-                    at,
-                    f"has {len(row)} values, not {n} genes and the fitness ({n + 1}), "
-                    f"then perhaps the {n} genes they moved to ({2 * n + 1})",
-                )
+            if len(row) != n + 1:
+                _fail(at, f"has {len(row)} values, not {n} genes and their evaluation ({n + 1})")
             key = tuple(self.genes(row[:n], at))
-            self.fitness(row[n], f"{at}[{n}] (the fitness)")
-            self.genes(row[n + 1 :], at, n + 1)
+            if self.evaluation(_dict(row[n], f"{at}[{n}]"), f"{at}[{n}]") and not named:
+                _fail("ga.residual_names", "are missing, but ga.cache holds physical candidates")
             if key in seen:
                 _fail(at, "repeats the genes of an earlier row")
             seen.add(key)
         if len(rows) != evaluations:
             _fail("ga.cache", f"has {len(rows)} rows, but ga.evaluations is {evaluations}")
 
-    # -- the refinement's snapshot -----------------------------------------------------
+    def evaluation(self, record: dict[str, Any], where: str) -> bool:
+        """An evaluation record (Evaluation.to_json); whether its impact is physical."""
+        for key in _EVALUATION_KEYS:
+            if key not in record:
+                _fail(f"{where}.{key}", "is missing")
+        for key in record:
+            if key not in _EVALUATION_KEYS:
+                _fail(where, f"has {_show(key)}, which an evaluation has not")
+        keys = ("objective", "violation", "time_limit")
+        rank = self.rank([record[k] for k in keys], [f"{where}.{k}" for k in keys])
+        reason = record["reason"]
+        if not isinstance(reason, str):
+            _fail(f"{where}.reason", "is missing or not a string")
+        residuals = _list(record["residuals"], f"{where}.residuals")
+        moved = record["moved"]
+        if rank[0] == NOT_PHYSICAL:
+            if not reason or reason == TIME_LIMIT or residuals or moved is not None:
+                _fail(where, "is not physical, but has no reason, or residuals, or moved genes")
+            return False
+        if reason != (TIME_LIMIT if rank[0] == STILL_MOVING else ""):
+            _fail(f"{where}.reason", f"is {_show(reason)}, not that of a physical candidate")
+        _array(residuals, f"{where}.residuals", (len(self.residuals),))
+        if moved is not None:
+            self.genes(_list(moved, f"{where}.moved", self.n), f"{where}.moved")
+        return True
+
+    # -- the refinement's state --------------------------------------------------------
 
     def refine(self, state: dict[str, Any]) -> None:
         s = self.settings
@@ -429,7 +515,7 @@ class _State:
         reason = ga.get("stop_reason", _MISSING)
         if reason not in ("generation limit", "threshold"):
             _fail("ga.stop_reason", f"is {_show(reason)}, not a reason to go on to refine")
-        if start < s["refine_target_mm"]:
+        if start[0] == AT_REST and start[2] < s["refine_target_mm"]:
             _fail("ga.hall_of_fame[0]", "is below the refinement target: it was not refined")
         rows = _list(state.get("logbook", _MISSING), "logbook")
         if rows[: len(ga_rows)] != ga_rows:
@@ -437,9 +523,11 @@ class _State:
         first_gen = ga["generations"] + 1
         self.logbook(rows, "logbook", "refine", len(ga_rows), first_gen)
         iterations = len(rows) - len(ga_rows)
-        _get(state, "elapsed_s", "", _number, 0.0)
 
         refine = _dict(state.get("refine"), "refine")
+        for key in refine:
+            if key not in _REFINE_KEYS:
+                _fail("refine", f"has {_show(key)}, which a refinement's state has not")
         gen = _get(refine, "gen", "refine", _int)
         if gen != first_gen + iterations:
             _fail(
@@ -453,18 +541,22 @@ class _State:
                 "refine.evaluations",
                 f"is {evaluations}, but the logbook counts {iterations * self.lam}",
             )
-        best = _get(refine, "best_fitness", "refine", self.fitness)
-        if best > start or (iterations and best != rows[-1]["best"]):
-            _fail("refine.best_fitness", f"is {_g(best)}, not the best of the logbook")
+        best = self.row_rank(
+            _list(refine.get("best", _MISSING), "refine.best", 3), "refine.best", 0
+        )
+        shown = best[2] if best[0] == AT_REST else None
+        if best > start or (iterations and shown != rows[-1]["best"]):
+            _fail("refine.best", f"is {_show(shown)}, not the best of the logbook")
         self.genes(
             _list(refine.get("best_vector", _MISSING), "refine.best_vector", self.n),
             "refine.best_vector",
         )
+        _get(refine, "elapsed_s", "refine", _number, 0.0)
         self.strategy(_dict(refine.get("strategy", _MISSING), "refine.strategy"), iterations)
         self.np_random(refine.get("np_random", _MISSING), "refine.np_random")
 
     def strategy(self, saved: dict[str, Any], iterations: int) -> None:
-        """The CMA-ES state refine_cmaes restores: its attributes, the constants of its
+        """The CMA-ES state the refinement restores: its attributes, the constants of its
         size, and the arrays (see _cma_arrays)."""
         where, n, lam = "refine.strategy", self.n, self.lam
         fresh = vars(cma.Strategy(centroid=[0.5] * n, sigma=1.0, lambda_=lam))
@@ -516,6 +608,11 @@ class _State:
             )
         except (TypeError, ValueError, OverflowError) as exc:
             _fail(where, f"is not a state of numpy's generator ({exc})")
+
+
+#: What a refinement's state holds (CMAESRefinement.state_dict; its logbook rows are the
+#: state's "logbook").
+_REFINE_KEYS = ("strategy", "np_random", "best_vector", "best", "evaluations", "gen", "elapsed_s")
 
 
 #: CMA-ES's constants, which follow from the number of genes and samples.

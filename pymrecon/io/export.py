@@ -19,8 +19,9 @@ from pymrecon.errors import InputError
 from pymrecon.forward import ForwardResult
 from pymrecon.io import jsontext
 from pymrecon.io.atomic import write_text_atomic
-from pymrecon.model.scenario import VEHICLE_KEYS, Scenario
-from pymrecon.physics.crash import Crash
+from pymrecon.model.scenario import FreeState, Scenario, VehicleState
+from pymrecon.model.vehicle import Vehicle
+from pymrecon.physics.crash import Crash, VehicleCrash
 from pymrecon.physics.severity import crush_of
 from pymrecon.units import mps_to_kmh, rad_to_deg, wrap_deg
 
@@ -85,38 +86,13 @@ def forward_to_dict(
     }
     evidence = scenario.evidence
     errors = result.rest_error_mm(evidence) if (evidence and result.feasible) else None
-    for i, (key, vehicle, vc) in enumerate(
-        zip(VEHICLE_KEYS, scenario.vehicles, crash.vehicles(), strict=True)
-    ):
-        state = result.pre_impact.states()[i]
-        face, offset = vehicle.face_of_part(state.part_m)
-        post_speed, post_dir = _speed_dir(vc.velocity_after_mps)
-        dv_speed, dv_dir = _speed_dir(vc.delta_v_mps)
-        entry: dict[str, Any] = {
-            "name": vehicle.name,
-            "pre_impact": {
-                "speed_kmh": state.speed_kmh,
-                "heading_deg": _deg(state.heading_deg),
-                "collided_part": {
-                    "face": face,
-                    "offset_m": _r(offset),
-                    "perimeter_m": _r(state.part_m),
-                },
-                "position_m": [_r(v) for v in vc.position_m],
-            },
-            "post_impact": {
-                "speed_kmh": _r(post_speed),
-                "direction_deg": _deg(post_dir),
-                "velocity_mps": [_r(v) for v in vc.velocity_after_mps],
-                "yaw_rate_degps": _r(rad_to_deg(vc.yaw_rate_after_radps)),
-            },
-            "delta_v_kmh": _r(dv_speed),
-            "delta_v_direction_deg": _deg(dv_dir),
-        }
-        if crash.feasible:
-            pdof_deg, clock = principal_direction_of_force(vc.delta_v_mps, vc.heading_rad)
-            entry["pdof_deg"] = _deg(pdof_deg)
-            entry["pdof_clock"] = clock
+    pair_crash = dict(zip(scenario.pair, crash.vehicles(), strict=True))
+    pair_state = dict(zip(scenario.pair, result.pre_impact.states(), strict=True))
+    for i, (key, vehicle) in enumerate(zip(scenario.names, scenario.vehicles, strict=True)):
+        if key in pair_crash:
+            entry = _pair_entry(vehicle, pair_state[key], pair_crash[key], crash.feasible)
+        else:
+            entry = _other_entry(vehicle, result.pre_impact.others[key])
         if result.motion is not None and result.markers_rest_m is not None:
             m = result.motion
             stop = float(m.stop_time_s[i])
@@ -145,18 +121,77 @@ def forward_to_dict(
             "steps": m.steps,
             "secondary_contact_times_s": [_r(t) for t in m.secondary_contact_times_s],
         }
+        out["secondary_impacts"] = [
+            {
+                "time_s": _r(hit.time_s),
+                "vehicles": [scenario.names[hit.bodies[0]], scenario.names[hit.bodies[1]]],
+                "impulse_ns": _r(hit.impulse_ns, 3),
+            }
+            for hit in getattr(m, "secondary_impacts", ())
+        ]
     if errors is not None:
         out["fitness_mm"] = _r(float(np.sqrt(np.sum(errors**2))), 3)
     return out
+
+
+def _pair_entry(
+    vehicle: Vehicle, state: VehicleState, vc: VehicleCrash, feasible: bool
+) -> dict[str, Any]:
+    """A vehicle of the primary impact: its state before, and what the impact did to it."""
+    face, offset = vehicle.face_of_part(state.part_m)
+    post_speed, post_dir = _speed_dir(vc.velocity_after_mps)
+    dv_speed, dv_dir = _speed_dir(vc.delta_v_mps)
+    entry: dict[str, Any] = {
+        "name": vehicle.name,
+        "role": "primary impact",
+        "pre_impact": {
+            "speed_kmh": state.speed_kmh,
+            "heading_deg": _deg(state.heading_deg),
+            "collided_part": {
+                "face": face,
+                "offset_m": _r(offset),
+                "perimeter_m": _r(state.part_m),
+            },
+            "position_m": [_r(v) for v in vc.position_m],
+        },
+        "post_impact": {
+            "speed_kmh": _r(post_speed),
+            "direction_deg": _deg(post_dir),
+            "velocity_mps": [_r(v) for v in vc.velocity_after_mps],
+            "yaw_rate_degps": _r(rad_to_deg(vc.yaw_rate_after_radps)),
+        },
+        "delta_v_kmh": _r(dv_speed),
+        "delta_v_direction_deg": _deg(dv_dir),
+    }
+    if feasible:
+        pdof_deg, clock = principal_direction_of_force(vc.delta_v_mps, vc.heading_rad)
+        entry["pdof_deg"] = _deg(pdof_deg)
+        entry["pdof_clock"] = clock
+    return entry
+
+
+def _other_entry(vehicle: Vehicle, state: FreeState) -> dict[str, Any]:
+    """A vehicle outside the primary impact: its own state before it (parked or moving)."""
+    return {
+        "name": vehicle.name,
+        "role": "other",
+        "pre_impact": {
+            "speed_kmh": state.speed_kmh,
+            "heading_deg": _deg(state.heading_deg),
+            "sideslip_deg": state.sideslip_deg,
+            "yaw_rate_degps": state.yaw_rate_degps,
+            "position_m": [_r(v) for v in state.position_m],
+        },
+    }
 
 
 def _crush_balance(scenario: Scenario, crash: Crash, stiffness: dict[str, float]) -> dict[str, Any]:
     """Crush energy, EES and peak force of each vehicle, and how well they match the
     impact's energy and each other."""
     assert scenario.crush is not None
-    both = crush_of(scenario.crush, crash, stiffness)
+    both = crush_of(scenario.crush, crash, stiffness, scenario.pair)
     out: dict[str, Any] = {}
-    for key, vehicle, c in zip(VEHICLE_KEYS, scenario.vehicles, both, strict=True):
+    for key, vehicle, c in zip(scenario.pair, scenario.pair_vehicles, both, strict=True):
         out[key] = {
             "stiffness_a_npm": _r(c.stiffness_a_npm, 3),
             "stiffness_b_npm2": _r(c.stiffness_b_npm2, 3),
@@ -183,7 +218,7 @@ def trajectory_csv(scenario: Scenario, result: ForwardResult) -> str:
     if result.motion is not None:
         tr = result.motion.trajectory
         for f, t in enumerate(tr.time_s):
-            for i, key in enumerate(VEHICLE_KEYS):
+            for i, key in enumerate(scenario.names):
                 x, y = tr.position_m[f, i]
                 writer.writerow(
                     [

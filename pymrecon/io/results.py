@@ -12,14 +12,16 @@ from pathlib import Path
 from typing import Any
 
 from pymrecon import __version__
-from pymrecon.algorithms.ga import LOGBOOK_COLUMNS
+from pymrecon.algorithms.logbook import COUNT_COLUMNS, LOGBOOK_COLUMNS
 from pymrecon.errors import InputError
-from pymrecon.inference.genes import physical_values, unit_of
+from pymrecon.inference.evaluation import Evaluation
+from pymrecon.inference.genes import physical_values
 from pymrecon.inference.result import ReconstructionResult, Solution, scenario_with_solution
 from pymrecon.io import jsontext
 from pymrecon.io.atomic import write_bytes_atomic, write_text_atomic
 from pymrecon.io.export import forward_to_dict
-from pymrecon.model.scenario import VEHICLE_KEYS, Scenario
+from pymrecon.model.quantities import unit_of
+from pymrecon.model.scenario import Scenario
 from pymrecon.units import wrap_deg
 
 #: Keys of result.json that change from run to run of the same seed (timings, machine).
@@ -54,8 +56,8 @@ def truth_error(result: ReconstructionResult) -> dict[str, Any] | None:
     scenario = result.scenario
     if scenario.pre_impact is None:
         return None
-    truth = physical_values(scenario.pre_impact, scenario.impact)
-    out: dict[str, Any] = {key: {} for key in VEHICLE_KEYS}
+    truth = physical_values(scenario.pre_impact, scenario.impact, scenario.pair)
+    out: dict[str, Any] = {key: {} for key in scenario.names}
     for name in (n for n in result.space.names if n in truth):
         diff = round(
             _difference(name, result.best.values[name], truth[name], result.space.perimeters_m), 6
@@ -68,10 +70,28 @@ def truth_error(result: ReconstructionResult) -> dict[str, Any] | None:
     return {k: v for k, v in out.items() if v != {}}
 
 
+def _fitness(solution: Solution) -> float | None:
+    """The fitness (mm) as written: None when the impact is not physical (there is none)."""
+    return round(solution.fitness_mm, 3) if solution.physical else None
+
+
+def evaluation_to_dict(evaluation: Evaluation) -> dict[str, Any]:
+    """An evaluation record as result.json holds it: the objective, the constraint
+    violation and its reason, whether the time limit was reached, and the residuals by
+    name (each in the unit its name ends with)."""
+    return {
+        "objective": evaluation.objective if evaluation.physical else None,
+        "violation": evaluation.violation,
+        "reason": evaluation.reason,
+        "time_limit_reached": evaluation.time_limit_reached,
+        "residuals": dict(zip(evaluation.residual_names, evaluation.residuals, strict=True)),
+    }
+
+
 def solution_summary(solution: Solution, space_names: tuple[str, ...]) -> dict[str, Any]:
-    """A hall-of-fame entry: fitness, genes and per-vehicle speeds and rest errors."""
+    """A hall-of-fame entry: fitness, whether it is physical, and its genes."""
     entry: dict[str, Any] = {
-        "fitness_mm": round(solution.fitness_mm, 3),
+        "fitness_mm": _fitness(solution),
         "physical": solution.physical,
         "genes": {name: round(solution.values[name], 6) for name in space_names},
     }
@@ -87,7 +107,7 @@ def result_to_dict(result: ReconstructionResult) -> dict[str, Any]:
         "pymrecon_version": __version__,
         "scenario": scenario.source or scenario.name,
         "physical": best.physical,
-        "fitness_mm": round(best.fitness_mm, 3),
+        "fitness_mm": _fitness(best),
         "rest_error_mm": {k: v.get("rest_error_mm") for k, v in solution["vehicles"].items()},
         "solution": solution,
         "genes": {
@@ -120,6 +140,7 @@ def result_to_dict(result: ReconstructionResult) -> dict[str, Any]:
                 result.scenario.crush_weight_mm_per_kj * abs(solution["crush"]["mismatch_kj"]), 3
             ),
         }
+    out["evaluation"] = evaluation_to_dict(best.evaluation)
     out["converged"] = result.converged
     out["genes_at_bounds"] = result.genes_at_bounds
     out["warnings"] = result.warnings()
@@ -130,6 +151,7 @@ def result_to_dict(result: ReconstructionResult) -> dict[str, Any]:
 
 
 def logbook_csv(logbook: tuple[dict[str, Any], ...]) -> str:
+    """The logbook as CSV (an objective column of a row without one is left empty)."""
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=LOGBOOK_COLUMNS, lineterminator="\n")
     writer.writeheader()
@@ -138,12 +160,21 @@ def logbook_csv(logbook: tuple[dict[str, Any], ...]) -> str:
     return buf.getvalue()
 
 
-def read_logbook_csv(text: str) -> list[dict[str, float | int | str]]:
-    """The rows of logbook.csv with their types: int counts, float fitness, str phase."""
-    kinds: dict[str, type] = {"gen": int, "nevals": int, "infeasible": int, "phase": str}
+def read_logbook_csv(text: str) -> list[dict[str, float | int | str | None]]:
+    """The rows of logbook.csv with their types: int counts, float objective values (None
+    where empty), float seconds, str phase."""
+    ints = {"gen", "nevals", *COUNT_COLUMNS}
     rows = []
     for row in csv.DictReader(io.StringIO(text)):
-        rows.append({k: kinds.get(k, float)(v) for k, v in row.items()})
+        typed: dict[str, float | int | str | None] = {}
+        for k, v in row.items():
+            if k == "phase":
+                typed[k] = v
+            elif k in ints:
+                typed[k] = int(v)
+            else:
+                typed[k] = float(v) if v != "" else None
+        rows.append(typed)
     return rows
 
 

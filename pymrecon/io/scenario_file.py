@@ -23,12 +23,13 @@ from pymrecon.errors import InputError
 from pymrecon.io.atomic import write_text_atomic
 from pymrecon.model.scenario import (
     ANGLE_MAX_DEG,
+    FREE_GENES,
     GLOBAL_GENES,
     SEARCH_SETTINGS,
     VEHICLE_GENES,
-    VEHICLE_KEYS,
     Bound,
     CrushEvidence,
+    FreeState,
     ImpactModel,
     PreImpact,
     RestEvidence,
@@ -37,6 +38,7 @@ from pymrecon.model.scenario import (
     SearchSpace,
     SimulationSettings,
     VehicleState,
+    check_name,
 )
 from pymrecon.model.vehicle import Vehicle, check_range
 from pymrecon.units import deg_to_rad
@@ -49,7 +51,10 @@ REQUIRED_VEHICLE_FIELDS = tuple(
     f.name for f in fields(Vehicle) if f.default is MISSING and f.name != "yaw_inertia_kgm2"
 )
 STATE_FIELDS = ("speed_kmh", "heading_deg", "sideslip_deg", "yaw_rate_degps")
+#: Fields of the state of a vehicle outside the primary impact ([pre_impact.NAME]).
+FREE_STATE_FIELDS = ("position_m", "heading_deg", "speed_kmh", "sideslip_deg", "yaw_rate_degps")
 __all__ = [
+    "FREE_GENES",
     "GLOBAL_GENES",
     "SEARCH_SETTINGS",
     "VEHICLE_GENES",
@@ -72,6 +77,8 @@ class _Table:
         self.source = source
         self.used: set[str] = set()
         self.known: set[str] = set()
+        #: Where tables are vehicles: their names (an unknown table names a vehicle).
+        self.vehicles: tuple[str, ...] = ()
 
     def field(self, key: str) -> str:
         return f"{self.path}.{key}" if self.path else key
@@ -142,26 +149,21 @@ class _Table:
     def finish(self) -> None:
         for key in self.data:
             if key not in self.used:
-                if "B" in self.known and isinstance(self.data[key], dict) and _vehicle_like(key):
+                if self.vehicles and isinstance(self.data[key], dict):
                     raise self.error(
                         key,
-                        "pymrecon supports two vehicles, A and B, for now (a third vehicle "
-                        "is not supported)",
+                        f"{key!r} is not a vehicle of [vehicles] ({', '.join(self.vehicles)})",
                     )
                 close = difflib.get_close_matches(key, sorted(self.used | self.known), n=1)
                 hint = f"; did you mean {close[0]!r}?" if close else ""
                 raise self.error(key, f"unknown key{hint}")
 
-    def expect(self, *keys: str) -> _Table:
-        """Declare keys that are valid here even when absent (for suggestions)."""
-        self.known = set(keys)
+    def expect(self, *keys: str, vehicles: tuple[str, ...] = ()) -> _Table:
+        """Declare keys that are valid here even when absent (for suggestions), and the
+        vehicles whose tables these are."""
+        self.known = set(keys) | set(vehicles)
+        self.vehicles = vehicles
         return self
-
-
-def _vehicle_like(key: str) -> bool:
-    """A key that names a vehicle (a capital letter, maybe with digits: C, V3)."""
-    head, tail = key[:1], key[1:]
-    return head.isalpha() and head.isupper() and len(tail) <= 2 and (not tail or tail.isalnum())
 
 
 def _show(value: Any) -> str:
@@ -211,23 +213,22 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<scenario>") -> Scen
     scene = _scene(top.table("scene", required=False), source)
     vehicles_t = top.table("vehicles")
     assert vehicles_t is not None
-    vehicles_t.expect(*VEHICLE_KEYS)
-    vehicles = tuple(_vehicle(_sub(vehicles_t, key), key) for key in VEHICLE_KEYS)
-    vehicles_t.finish()
-    impact = _impact(top.table("impact", required=False), source)
+    vehicles = _vehicles(vehicles_t)
+    impact = _impact(top.table("impact", required=False), source, tuple(vehicles))
+    pair = impact.pair or (*vehicles,)[:2]
     simulation = _simulation(top.table("simulation", required=False), source)
     pre_t = top.table("pre_impact", required=False)
-    pre = _pre_impact(pre_t, vehicles) if pre_t else None
+    pre = _pre_impact(pre_t, vehicles, pair) if pre_t else None
     ev_t = top.table("evidence", required=False)
     evidence = _evidence(ev_t, vehicles) if ev_t else None
     search_t = top.table("search", required=False)
-    search = _search(search_t, vehicles) if search_t is not None else None
+    search = _search(search_t, vehicles, pair) if search_t is not None else None
     crush_t = top.table("crush", required=False)
-    crush, crush_weight, force_weight = _crush(crush_t) if crush_t else (None, 100.0, 0.0)
+    crush, crush_weight, force_weight = _crush(crush_t, pair) if crush_t else (None, 100.0, 0.0)
     top.finish()
     try:
         return Scenario(
-            vehicles=vehicles,  # type: ignore[arg-type]
+            vehicles=vehicles,
             scene=scene,
             impact=impact,
             pre_impact=pre,
@@ -297,13 +298,40 @@ def _vehicle(t: _Table, key: str) -> Vehicle:
         raise _wrap(exc, t) from None
 
 
-def _impact(t: _Table | None, source: str) -> ImpactModel:
+def _vehicles(t: _Table) -> dict[str, Vehicle]:
+    """[vehicles.NAME] tables, two or more, in the order written."""
+    if len(t.data) < 2:
+        raise t.error(
+            "", f"needs two or more vehicles, [vehicles.A], [vehicles.B] ..., got {len(t.data)}"
+        )
+    out = {}
+    for key in t.data:
+        try:
+            check_name(t.field(key), key)
+        except InputError as exc:
+            raise InputError(exc.field, exc.problem, t.source) from None
+        out[key] = _vehicle(_sub(t, key), key)
+    t.finish()
+    return out
+
+
+def _impact(t: _Table | None, source: str, names: tuple[str, ...]) -> ImpactModel:
     if t is None:
         return ImpactModel()
-    t.expect("restitution", "impulse_ratio", "contact_normal", "secondary_friction")
+    t.expect("restitution", "impulse_ratio", "contact_normal", "secondary_friction", "pair")
     kwargs: dict[str, Any] = {
         k: t.number(k) for k in ("restitution", "impulse_ratio", "secondary_friction") if t.has(k)
     }
+    if t.has("pair"):
+        pair = t.raw("pair")
+        if not (
+            isinstance(pair, list) and len(pair) == 2 and all(isinstance(n, str) for n in pair)
+        ):
+            raise t.error("pair", f'must be two vehicle names, ["A", "B"], got {_show(pair)}')
+        for name in pair:
+            if name not in names:
+                raise t.error("pair", f"{name!r} is not a vehicle (vehicles: {', '.join(names)})")
+        kwargs["pair"] = tuple(pair)
     if t.has("contact_normal"):
         value = t.raw("contact_normal")
         if isinstance(value, str):
@@ -359,11 +387,22 @@ def _part(t: _Table, key: str, vehicle: Vehicle, ranged: bool = False) -> Any:
     return vehicle.part_from_face(face, offset)
 
 
-def _pre_impact(t: _Table, vehicles: tuple[Vehicle, ...]) -> PreImpact:
-    t.expect("collision_place_m", *VEHICLE_KEYS)
+def _pre_impact(t: _Table, vehicles: dict[str, Vehicle], pair: tuple[str, ...]) -> PreImpact:
+    t.expect("collision_place_m", vehicles=tuple(vehicles))
     place = t.point("collision_place_m")
     states = []
-    for key, vehicle in zip(VEHICLE_KEYS, vehicles, strict=True):
+    others: dict[str, FreeState] = {}
+    for key in vehicles:
+        if key in pair or not t.has(key):
+            continue
+        st = _sub(t, key)
+        st.expect(*FREE_STATE_FIELDS)
+        kwargs = {f: st.number(f) for f in FREE_STATE_FIELDS[1:] if st.has(f) or f == "heading_deg"}
+        kwargs["position_m"] = st.point("position_m")
+        st.finish()
+        others[key] = _build(FreeState, st, kwargs)
+    for key in pair:
+        vehicle = vehicles[key]
         st = _sub(t, key)
         st.expect(*STATE_FIELDS, "collided_part")
         kwargs = {
@@ -373,14 +412,16 @@ def _pre_impact(t: _Table, vehicles: tuple[Vehicle, ...]) -> PreImpact:
         st.finish()
         states.append(_build(VehicleState, st, kwargs))
     t.finish()
-    return _build(PreImpact, t, {"collision_place_m": place, "a": states[0], "b": states[1]})
+    return _build(
+        PreImpact, t, {"collision_place_m": place, "a": states[0], "b": states[1], "others": others}
+    )
 
 
-def _evidence(t: _Table, vehicles: tuple[Vehicle, ...]) -> tuple[RestEvidence, RestEvidence]:
-    t.expect("source", *VEHICLE_KEYS)
+def _evidence(t: _Table, vehicles: dict[str, Vehicle]) -> dict[str, RestEvidence]:
+    t.expect("source", vehicles=tuple(vehicles))
     t.text("source", "")  # provenance of the measurements, for the record
-    out = []
-    for key, vehicle in zip(VEHICLE_KEYS, vehicles, strict=True):
+    out = {}
+    for key, vehicle in vehicles.items():
         ev = _sub(t, key)
         ev.expect("front_m", "rear_m", "rest_pose")
         if ev.has("rest_pose"):
@@ -401,20 +442,22 @@ def _evidence(t: _Table, vehicles: tuple[Vehicle, ...]) -> tuple[RestEvidence, R
         else:
             kwargs = {"front_m": ev.point("front_m"), "rear_m": ev.point("rear_m")}
         ev.finish()
-        out.append(_build(RestEvidence, ev, kwargs))
+        out[key] = _build(RestEvidence, ev, kwargs)
     t.finish()
-    return (out[0], out[1])
+    return out
 
 
-def _crush(t: _Table) -> tuple[tuple[CrushEvidence, CrushEvidence], float, float]:
-    t.expect("weight_mm_per_kj", "force_weight_mm_per_kn", *VEHICLE_KEYS)
+def _crush(
+    t: _Table, pair: tuple[str, ...]
+) -> tuple[tuple[CrushEvidence, CrushEvidence], float, float]:
+    t.expect("weight_mm_per_kj", "force_weight_mm_per_kn", vehicles=pair)
     weights = []
     for key, default in (("weight_mm_per_kj", 100.0), ("force_weight_mm_per_kn", 0.0)):
         weights.append(t.number(key, default))
         if weights[-1] < 0:
             raise t.error(key, f"must be >= 0, got {weights[-1]:g}")
     out = []
-    for key in VEHICLE_KEYS:
+    for key in pair:
         c = _sub(t, key)
         c.expect("depths_m", "width_m", "face", "stiffness_a_npm", "stiffness_b_npm2")
         depths = c.raw("depths_m")
@@ -463,7 +506,7 @@ def _bound(t: _Table, key: str) -> Bound:
         ) from None
 
 
-def _search(t: _Table, vehicles: tuple[Vehicle, ...]) -> SearchSpace:
+def _search(t: _Table, vehicles: dict[str, Vehicle], pair: tuple[str, ...]) -> SearchSpace:
     t.expect(*SEARCH_SETTINGS, "bounds")
     settings: dict[str, float | int | bool] = {}
     for key, kind in SEARCH_SETTINGS.items():
@@ -481,19 +524,20 @@ def _search(t: _Table, vehicles: tuple[Vehicle, ...]) -> SearchSpace:
     bounds: dict[str, Bound] = {}
     bt = t.table("bounds", required=False)
     if bt is not None:
-        bt.expect(*GLOBAL_GENES, *VEHICLE_KEYS)
+        bt.expect(*GLOBAL_GENES, vehicles=tuple(vehicles))
         for gene in GLOBAL_GENES:
             if bt.has(gene):
                 bounds[gene] = _bound(bt, gene)
-        for key, vehicle in zip(VEHICLE_KEYS, vehicles, strict=True):
+        for key, vehicle in vehicles.items():
             if not bt.has(key):
                 continue
             vt = _sub(bt, key)
-            vt.expect(*VEHICLE_GENES, "collided_part")
-            for gene in VEHICLE_GENES:
+            genes = VEHICLE_GENES if key in pair else FREE_GENES
+            vt.expect(*genes, *(("collided_part",) if key in pair else ()))
+            for gene in genes:
                 if vt.has(gene):
                     bounds[f"{key}.{gene}"] = _bound(vt, gene)
-            if vt.has("collided_part"):
+            if key in pair and vt.has("collided_part"):
                 bounds[f"{key}.part_m"] = _part(vt, "collided_part", vehicle, ranged=True)
             vt.finish()
         bt.finish()
@@ -523,12 +567,13 @@ def evidence_is_measured(path: str | Path) -> bool:
 
 def write_evidence(
     path: str | Path,
-    evidence: tuple[RestEvidence, RestEvidence],
+    evidence: dict[str, RestEvidence],
     note: str = "",
     dt_s: float | None = None,
 ) -> None:
-    """Replace the [evidence] of a scenario file, keeping its comments and layout; with
-    ``dt_s``, also set [simulation] dt_s (the time step that produced the evidence)."""
+    """Replace the [evidence] of a scenario file (``evidence`` by vehicle name), keeping its
+    comments and layout; with ``dt_s``, also set [simulation] dt_s (the time step that
+    produced the evidence)."""
     text = Path(path).read_text(encoding="utf-8")
     doc = tomlkit.parse(text)
     if dt_s is not None:
@@ -542,7 +587,7 @@ def write_evidence(
             doc.add("simulation", table)
     table = tomlkit.table()
     table.add("source", f"{SIMULATED_SOURCE} {__version__}{note}")
-    for key, ev in zip(VEHICLE_KEYS, evidence, strict=True):
+    for key, ev in evidence.items():
         sub = tomlkit.table()
         sub.add("front_m", [round(v, 6) for v in ev.front_m])
         sub.add("rear_m", [round(v, 6) for v in ev.rear_m])
@@ -565,20 +610,22 @@ def scenario_to_toml(scenario: Scenario) -> str:
     doc.add("description", scenario.description)
     doc.add("scene", _values(scenario.scene))
     vehicles = tomlkit.table(is_super_table=True)
-    for key, vehicle in zip(VEHICLE_KEYS, scenario.vehicles, strict=True):
+    for key, vehicle in zip(scenario.names, scenario.vehicles, strict=True):
         table = tomlkit.table()
         table.add("name", vehicle.name)
         for name in VEHICLE_FIELDS:
             table.add(name, getattr(vehicle, name))
         vehicles.add(key, table)
     doc.add("vehicles", vehicles)
-    doc.add("impact", _values(scenario.impact))
+    impact = _values(scenario.impact)
+    impact["pair"] = list(scenario.pair)
+    doc.add("impact", impact)
     doc.add("simulation", _values(scenario.simulation))
     if scenario.pre_impact is not None:
         pre = tomlkit.table()
         pre.add("collision_place_m", list(scenario.pre_impact.collision_place_m))
         for key, vehicle, state in zip(
-            VEHICLE_KEYS, scenario.vehicles, scenario.pre_impact.states(), strict=True
+            scenario.pair, scenario.pair_vehicles, scenario.pre_impact.states(), strict=True
         ):
             table = tomlkit.table()
             for name in STATE_FIELDS:
@@ -586,12 +633,18 @@ def scenario_to_toml(scenario: Scenario) -> str:
             face, offset = vehicle.face_of_part(state.part_m)
             table.add("collided_part", _inline({"face": face, "offset_m": _offset(offset)}))
             pre.add(key, table)
+        for key, free in scenario.pre_impact.others.items():
+            table = tomlkit.table()
+            table.add("position_m", list(free.position_m))
+            for name in FREE_STATE_FIELDS[1:]:
+                table.add(name, getattr(free, name))
+            pre.add(key, table)
         doc.add("pre_impact", pre)
     if scenario.search is not None:
         doc.add("search", _search_table(scenario))
     if scenario.evidence is not None:
         evidence = tomlkit.table(is_super_table=True)
-        for key, ev in zip(VEHICLE_KEYS, scenario.evidence, strict=True):
+        for key, ev in zip(scenario.names, scenario.evidence, strict=True):
             table = tomlkit.table()
             table.add("front_m", list(ev.front_m))
             table.add("rear_m", list(ev.rear_m))
@@ -601,7 +654,7 @@ def scenario_to_toml(scenario: Scenario) -> str:
         crush = tomlkit.table()
         crush.add("weight_mm_per_kj", scenario.crush_weight_mm_per_kj)
         crush.add("force_weight_mm_per_kn", scenario.crush_force_weight_mm_per_kn)
-        for key, c in zip(VEHICLE_KEYS, scenario.crush, strict=True):
+        for key, c in zip(scenario.pair, scenario.crush, strict=True):
             table = tomlkit.table()
             table.add("face", c.face)
             table.add("depths_m", list(c.depths_m))
@@ -657,9 +710,9 @@ def _search_table(scenario: Scenario) -> Any:
         if gene in search.bounds:
             b = search.bounds[gene]
             bounds.add(gene, _bound_item(b, b.low, b.high, b.likely))
-    for key, vehicle in zip(VEHICLE_KEYS, scenario.vehicles, strict=True):
+    for key, vehicle in zip(scenario.names, scenario.vehicles, strict=True):
         sub = tomlkit.table()
-        for gene in VEHICLE_GENES:
+        for gene in VEHICLE_GENES if key in scenario.pair else FREE_GENES:
             b = search.bounds.get(f"{key}.{gene}")
             if b is not None:
                 sub.add(gene, _bound_item(b, b.low, b.high, b.likely))

@@ -8,32 +8,39 @@ scenario built in Python is checked exactly like one read from a file.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
 from typing import Literal
 
 from pymrecon.core.outline import FACES
 from pymrecon.errors import InputError
+from pymrecon.model.quantities import (
+    ANGLE_MAX_DEG,
+    PLACE_MAX_M,
+    QUANTITIES,
+    gene_field,
+    names_for,
+)
+from pymrecon.model.settings import SearchSettings
 from pymrecon.model.vehicle import Vehicle, check_finite, check_range
 
-VEHICLE_KEYS = ("A", "B")
+#: Names of vehicles given as a sequence, in order (a mapping gives its own names).
+DEFAULT_NAMES = tuple("ABCDEFGHIJKLMNOPQRSTUVWXYZ")
+#: A vehicle name: a letter, then letters, digits, "_" or "-" (it is a TOML key and the
+#: first part of its gene names, "van.x_m").
+NAME_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,39}")
+#: Every pair of vehicles may touch: the motion's pair tests grow as N^2.
+MAX_VEHICLES = 16
 
 # Physical limits. Every value and every search bound is checked against them, so nothing
 # beyond what the model can compute (or any vehicle can do) reaches the physics.
-SPEED_MAX_KMH = 500.0  #: no road vehicle is faster
-ANGLE_MAX_DEG = 3600.0  #: headings and angles: ten turns either way (wrap larger ones)
-SIDESLIP_MAX_DEG = 180.0
-YAW_RATE_MAX_DEGPS = 720.0  #: two turns a second
-#: |lambda| of search bounds: impulses within 84 deg of the normal (a value: see ImpactModel)
-IMPULSE_RATIO_MAX = 10.0
 FRICTION_MAX = 2.0  #: tyre-road (mu) and vehicle-vehicle friction coefficients
-PLACE_MAX_M = 1.0e5  #: |x|, |y| of places and rest positions (100 km)
 G_RANGE_MPS2 = (1.0, 30.0)
 AIR_DENSITY_MAX_KGPM3 = 5.0
 DT_RANGE_S = (1.0e-4, 0.05)
 TIME_LIMIT_MAX_S = 600.0
 FRAME_RATE_RANGE_HZ = (0.1, 1000.0)
-STIFFNESS_A_MAX_NPM = 1.0e6  #: CRASH3 A (cars: 2e4 to 8e4 N/m)
-STIFFNESS_B_MAX_NPM2 = 1.0e8  #: CRASH3 B (cars: 2e5 to 3e6 N/m^2)
 CRUSH_WEIGHT_MAX = 1.0e6  #: mm per kJ, mm per kN
 #: Measured rest markers must be the vehicle's marker spacing apart within this fraction
 #: (survey error), plus the crush depth of a crushed front or rear face.
@@ -46,65 +53,35 @@ UNMEASURED_CRUSH_M = 1.0
 #: A crush width may exceed the damaged face's length by at most this fraction.
 CRUSH_WIDTH_TOLERANCE = 0.01
 
-GLOBAL_GENES = ("collision_x_m", "collision_y_m", "restitution", "impulse_ratio")
-VEHICLE_GENES = (
-    "speed_kmh",
-    "heading_deg",
-    "sideslip_deg",
-    "yaw_rate_degps",
-    "stiffness_a_npm",
-    "stiffness_b_npm2",
-)
+#: Gene quantities of the case, of each vehicle of the primary impact and of each other
+#: vehicle (the declaration: pymrecon.model.quantities).
+GLOBAL_GENES = names_for("case")
+PAIR_GENES = names_for("pair")
+FREE_GENES = names_for("other")
+#: Genes of the primary impact's vehicles but the collided part, as [search.bounds.A] has them.
+VEHICLE_GENES = tuple(g for g in PAIR_GENES if g != "part_m")
 STIFFNESS_GENES = ("stiffness_a_npm", "stiffness_b_npm2")
-#: Every gene a search space may bound.
-GENE_NAMES = (
-    *GLOBAL_GENES,
-    *(f"{k}.{g}" for k in VEHICLE_KEYS for g in (*VEHICLE_GENES, "part_m")),
-)
+
+
+def gene_names(names: tuple[str, ...], pair: tuple[str, str]) -> tuple[str, ...]:
+    """Every gene a search space of these vehicles (the primary impact between ``pair``)
+    may bound, in the order of a gene vector."""
+    return (
+        *GLOBAL_GENES,
+        *(f"{k}.{g}" for k in names for g in (PAIR_GENES if k in pair else FREE_GENES)),
+    )
+
+
+#: Every gene of a two-vehicle scenario (A and B).
+GENE_NAMES = gene_names(("A", "B"), ("A", "B"))
 #: Physical range of each gene quantity: (low, high, unit, what it is, low excluded).
 GENE_LIMITS: dict[str, tuple[float, float, str, str, bool]] = {
-    "collision_x_m": (-PLACE_MAX_M, PLACE_MAX_M, "m", "a place", False),
-    "collision_y_m": (-PLACE_MAX_M, PLACE_MAX_M, "m", "a place", False),
-    "restitution": (0.0, 1.0, "", "the restitution", False),
-    "impulse_ratio": (-IMPULSE_RATIO_MAX, IMPULSE_RATIO_MAX, "", "the impulse ratio", False),
-    "speed_kmh": (0.0, SPEED_MAX_KMH, "km/h", "a speed", False),
-    "heading_deg": (-ANGLE_MAX_DEG, ANGLE_MAX_DEG, "deg", "a heading", False),
-    "sideslip_deg": (-SIDESLIP_MAX_DEG, SIDESLIP_MAX_DEG, "deg", "a side-slip angle", False),
-    "yaw_rate_degps": (-YAW_RATE_MAX_DEGPS, YAW_RATE_MAX_DEGPS, "deg/s", "a yaw rate", False),
-    "stiffness_a_npm": (0.0, STIFFNESS_A_MAX_NPM, "N/m", "the CRASH3 stiffness A", False),
-    "stiffness_b_npm2": (0.0, STIFFNESS_B_MAX_NPM2, "N/m^2", "the CRASH3 stiffness B", True),
+    q.name: (q.low, q.high, q.unit, q.what, q.open_low) for q in QUANTITIES
 }
-#: Search settings a scenario may give (the fields of pymrecon.algorithms.ga.SearchSettings).
+#: Search settings a scenario may give, and their types: the fields of SearchSettings.
 SEARCH_SETTINGS: dict[str, type] = {
-    "population": int,
-    "generations": int,
-    "elite": int,
-    "crossover_fraction": float,
-    "threshold_mm": float,
-    "seed": int,
-    "mutation_sigma": float,
-    "mutation_shrink": float,
-    "mutation_probability": float,
-    "blend_alpha": float,
-    "tournament_size": int,
-    "child_mutation": float,
-    "repair_tries": int,
-    "placement": bool,
-    "hall_of_fame_size": int,
-    "evaluation_spaces": int,
-    "refine_evaluations": int,
-    "refine_target_mm": float,
-    "refine_sigma": float,
-    "refine_population": int,
+    f.name: {"int": int, "float": float, "bool": bool}[str(f.type)] for f in fields(SearchSettings)
 }
-
-
-def gene_field(name: str) -> str:
-    """The name of a gene in a scenario file's [search.bounds] (part_m is collided_part)."""
-    key, _, quantity = name.rpartition(".")
-    if quantity == "part_m":
-        quantity = "collided_part"
-    return f"{key}.{quantity}" if key else quantity
 
 
 def check_limits(name: str, value: float, quantity: str | None = None) -> None:
@@ -130,6 +107,16 @@ def _point(name: str, value: object) -> tuple[float, float]:
                 name, f"{v:g} m is beyond {PLACE_MAX_M:g} m from the origin: move the origin"
             )
     return (float(value[0]), float(value[1]))
+
+
+def check_name(where: str, name: object) -> str:
+    """A vehicle name (NAME_PATTERN), or an InputError naming ``where``."""
+    if not isinstance(name, str) or NAME_PATTERN.fullmatch(name) is None:
+        raise InputError(
+            where,
+            f"{name!r} is not a vehicle name: a letter, then letters, digits, _ or - (at most 40)",
+        )
+    return name
 
 
 def _set(obj: object, name: str, value: object) -> None:
@@ -164,15 +151,21 @@ class ImpactModel:
     Its physical range depends on the case: the impact refuses, as not physical, a lambda
     beyond the case's critical ratio lambda0 (which exceeds 10 in some glancing impacts), so
     a value need only be finite here; search bounds are limited to +-IMPULSE_RATIO_MAX.
-    ``contact_normal``: the contact plane is the face of vehicle "A" or "B" at its collided
-    part, or a global angle in degrees of the normal pointing from A into B.
+    ``pair``: the names of the two vehicles of the primary impact, in order (None: the
+    scenario's first two); every other vehicle starts with its own state and any later
+    contact is a secondary impact, resolved by Pymunk. The first of the pair is "A" of the
+    collision frame below, the second "B".
+    ``contact_normal``: the contact plane is the face of a vehicle of the pair (by name) at
+    its collided part, or a global angle in degrees of the normal pointing from the first
+    vehicle of the pair into the second.
     ``secondary_friction``: Coulomb friction of later vehicle-vehicle contacts (Pymunk).
     """
 
     restitution: float = 0.1
     impulse_ratio: float = 0.0
-    contact_normal: Literal["A", "B"] | float = "B"
+    contact_normal: Literal["A", "B"] | str | float = "B"
     secondary_friction: float = 0.3
+    pair: tuple[str, str] | None = None
 
     def __post_init__(self) -> None:
         check_finite("restitution", self.restitution, nonneg=True)
@@ -181,11 +174,23 @@ class ImpactModel:
         check_finite("impulse_ratio", self.impulse_ratio)
         check_finite("secondary_friction", self.secondary_friction, nonneg=True)
         check_range("secondary_friction", self.secondary_friction, 0.0, FRICTION_MAX)
-        if isinstance(self.contact_normal, str):
-            if self.contact_normal not in VEHICLE_KEYS:
+        if self.pair is not None:
+            if not isinstance(self.pair, (tuple, list)) or len(self.pair) != 2:
+                raise InputError("pair", f"must be two vehicle names, got {self.pair!r}")
+            for name in self.pair:
+                check_name("pair", name)
+            if self.pair[0] == self.pair[1]:
+                raise InputError("pair", f"names one vehicle twice ({self.pair[0]!r})")
+            _set(self, "pair", (str(self.pair[0]), str(self.pair[1])))
+        if isinstance(self.contact_normal, str) and self.pair is None:
+            check_name("contact_normal", self.contact_normal)  # the Scenario checks the pair
+        elif isinstance(self.contact_normal, str):
+            names = self.pair
+            if self.contact_normal not in names:
                 raise InputError(
                     "contact_normal",
-                    f'must be "A", "B" or an angle in degrees, got {self.contact_normal!r}',
+                    f'must be "{names[0]}", "{names[1]}" (a vehicle of the primary impact) or '
+                    f"an angle in degrees, got {self.contact_normal!r}",
                 )
         else:
             check_range("contact_normal", self.contact_normal, -ANGLE_MAX_DEG, ANGLE_MAX_DEG, "deg")
@@ -213,18 +218,46 @@ class VehicleState:
 
 
 @dataclass(frozen=True)
+class FreeState:
+    """Pre-impact state of a vehicle outside the primary impact: its centre of mass
+    ``position_m`` (m, global), heading, and motion (parked: speed 0, the default).
+    ``sideslip_deg`` is the angle of the velocity from the heading."""
+
+    position_m: tuple[float, float]
+    heading_deg: float
+    speed_kmh: float = 0.0
+    sideslip_deg: float = 0.0
+    yaw_rate_degps: float = 0.0
+
+    def __post_init__(self) -> None:
+        _set(self, "position_m", _point("position_m", self.position_m))
+        for name in ("heading_deg", "speed_kmh", "sideslip_deg", "yaw_rate_degps"):
+            check_limits(name, getattr(self, name))
+
+
+@dataclass(frozen=True)
 class PreImpact:
-    """The state just before the crash: the collision place and each vehicle's state."""
+    """The state just before the crash: the collision place, the states of the two vehicles
+    of the primary impact (``a`` the first of the pair, ``b`` the second) and, by name, the
+    state of every other vehicle."""
 
     collision_place_m: tuple[float, float]
     a: VehicleState
     b: VehicleState
+    others: dict[str, FreeState] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         _set(self, "collision_place_m", _point("collision_place_m", self.collision_place_m))
         for key, state in zip("ab", (self.a, self.b), strict=True):
             if not isinstance(state, VehicleState):
                 raise InputError(key, f"must be a VehicleState, got {state!r}")
+        if not isinstance(self.others, Mapping):
+            raise InputError("others", "must be a dict of vehicle name to FreeState")
+        for name, state in self.others.items():
+            check_name("others", name)
+            if not isinstance(state, FreeState):
+                raise InputError(f"others.{name}", f"must be a FreeState, got {state!r}")
+        _set(self, "others", dict(self.others))
 
     def states(self) -> tuple[VehicleState, VehicleState]:
         return (self.a, self.b)
@@ -309,6 +342,16 @@ class Bound:
         return self.low <= value <= self.high
 
 
+def _known_gene(name: object) -> bool:
+    """A global gene, or NAME.quantity of a quantity some vehicle has."""
+    if not isinstance(name, str):
+        return False
+    if name in GLOBAL_GENES:
+        return True
+    key, _, quantity = name.partition(".")
+    return NAME_PATTERN.fullmatch(key) is not None and quantity in (*PAIR_GENES, *FREE_GENES)
+
+
 def _check_bound(name: str, bound: Bound) -> None:
     """A gene's bounds within its quantity's physical range (parts: see Scenario)."""
     quantity = name.rpartition(".")[2]
@@ -348,9 +391,12 @@ class SearchSpace:
             raise InputError("bounds", "must be a dict of gene name to Bound")
         for name, bound in self.bounds.items():
             where = f"bounds.{gene_field(name)}" if isinstance(name, str) else "bounds"
-            if name not in GENE_NAMES:
+            if not _known_gene(name):
                 raise InputError(
-                    "bounds", f"unknown gene {name!r} (genes: {', '.join(GENE_NAMES)})"
+                    "bounds",
+                    f"unknown gene {name!r} (genes: {', '.join(GLOBAL_GENES)}, and per vehicle "
+                    f"NAME.quantity: {', '.join(PAIR_GENES)} for the vehicles of the primary "
+                    f"impact, {', '.join(FREE_GENES)} for the others)",
                 )
             if not isinstance(bound, Bound):
                 raise InputError(where, f"must be a Bound, got {bound!r}")
@@ -437,21 +483,30 @@ def rest_overlap_m(
 class Scenario:
     """Everything pymrecon knows about one case.
 
+    ``vehicles``: two or more, keyed by name: a dict of name to Vehicle, or a sequence
+    (named A, B, C, ... unless ``names`` gives the names). The primary impact is between
+    ``impact.pair`` (default: the first two); every other vehicle starts with its own
+    state (``pre_impact.others``, or its genes). ``evidence`` gives every vehicle's rest
+    markers (a dict by name, or a sequence in the order of the vehicles); ``crush`` the
+    crush of the two vehicles of the primary impact (a dict by name, or a sequence in the
+    order of the pair). Internally every per-vehicle tuple is in the order of ``names``.
+
     Checked as a whole on construction: the measured rest markers fit each vehicle's
-    marker spacing (within MARKER_SPACING_TOLERANCE) and the rest outlines do not overlap
-    (more than REST_OVERLAP_TOLERANCE_M), crush widths fit their faces, collided-part
-    bounds lie on one face, stiffness bounds come with crush evidence. Collided parts are
-    wrapped to their canonical perimeter coordinates.
+    marker spacing (within MARKER_SPACING_TOLERANCE) and no two rest outlines overlap
+    (more than REST_OVERLAP_TOLERANCE_M plus what crush explains), crush widths fit their
+    faces, collided-part bounds lie on one face, stiffness bounds come with crush
+    evidence, each gene belongs to a vehicle that has it. Collided parts are wrapped to
+    their canonical perimeter coordinates.
     """
 
-    vehicles: tuple[Vehicle, Vehicle]
+    vehicles: tuple[Vehicle, ...]
     scene: Scene = Scene()
     impact: ImpactModel = ImpactModel()
     pre_impact: PreImpact | None = None
-    evidence: tuple[RestEvidence, RestEvidence] | None = None
+    evidence: tuple[RestEvidence, ...] | None = None
     simulation: SimulationSettings = SimulationSettings()
     search: SearchSpace | None = None
-    #: Crush of both vehicles as evidence beside the rest positions (optional).
+    #: Crush of the two vehicles of the primary impact, beside the rest positions (optional).
     crush: tuple[CrushEvidence, CrushEvidence] | None = None
     #: Weight of the energy term in the fitness: mm per kJ of mismatch between the energy
     #: the impact dissipates and the crush energy of both vehicles.
@@ -462,9 +517,11 @@ class Scenario:
     name: str = ""
     description: str = ""
     source: str | None = None
+    #: The vehicles' names, in order (default: A, B, C, ... or the keys of a dict).
+    names: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        vehicles = self._pair("vehicles", self.vehicles, Vehicle, required=True)
+        vehicles = self._vehicles()
         for name, kind in (
             ("scene", Scene),
             ("impact", ImpactModel),
@@ -472,47 +529,149 @@ class Scenario:
         ):
             if not isinstance(getattr(self, name), kind):
                 raise InputError(name, f"must be a {kind.__name__}")
+        self._pair_names()
         for name in ("name", "description"):
             if not isinstance(getattr(self, name), str):
                 raise InputError(name, f"must be a string, got {getattr(self, name)!r}")
         if self.pre_impact is not None:
             if not isinstance(self.pre_impact, PreImpact):
                 raise InputError("pre_impact", "must be a PreImpact")
-            self._wrap_parts(vehicles)
-        evidence = self._pair("evidence", self.evidence, RestEvidence)
+            self._check_others()
+            self._wrap_parts()
+        crush = self._per_vehicle("crush", self.crush, CrushEvidence, self.pair)
+        if crush is not None:
+            self._check_crush(crush)
+        evidence = self._per_vehicle("evidence", self.evidence, RestEvidence, self.names)
         if evidence is not None:
             self._check_evidence(vehicles, evidence)
-        crush = self._pair("crush", self.crush, CrushEvidence)
-        if crush is not None:
-            self._check_crush(vehicles, crush)
         self._check_weights(crush is not None)
         if self.search is not None:
             if not isinstance(self.search, SearchSpace):
                 raise InputError("search", "must be a SearchSpace")
-            self._check_search(vehicles, crush)
+            self._check_search(crush)
 
-    def _pair(self, name: str, value: object, kind: type, required: bool = False) -> tuple | None:
-        if value is None and not required:
-            return None
-        if not isinstance(value, (tuple, list)) or len(value) != len(VEHICLE_KEYS):
+    # -- the vehicles and their names ---------------------------------------------------
+    @property
+    def pair(self) -> tuple[str, str]:
+        """The names of the two vehicles of the primary impact, in order."""
+        assert self.impact.pair is not None  # set on construction
+        return self.impact.pair
+
+    @property
+    def pair_index(self) -> tuple[int, int]:
+        """Where the two vehicles of the primary impact are in ``vehicles``."""
+        return (self.names.index(self.pair[0]), self.names.index(self.pair[1]))
+
+    @property
+    def pair_vehicles(self) -> tuple[Vehicle, Vehicle]:
+        i, j = self.pair_index
+        return (self.vehicles[i], self.vehicles[j])
+
+    @property
+    def others(self) -> tuple[str, ...]:
+        """The names of the vehicles outside the primary impact, in order."""
+        return tuple(n for n in self.names if n not in self.pair)
+
+    def vehicle(self, name: str) -> Vehicle:
+        return self.vehicles[self.names.index(name)]
+
+    def _vehicles(self) -> tuple[Vehicle, ...]:
+        value = self.vehicles
+        names = tuple(self.names) if self.names else None
+        if isinstance(value, Mapping):
+            if names is not None and names != tuple(value):
+                raise InputError("names", "differ from the names of the vehicles given")
+            names, value = tuple(value), tuple(value.values())
+        if not isinstance(value, (tuple, list)) or not 2 <= len(value) <= MAX_VEHICLES:
             got = f"{len(value)}" if isinstance(value, (tuple, list)) else repr(value)
             raise InputError(
-                name,
-                f"pymrecon supports two vehicles, A and B, for now: give one {kind.__name__} "
-                f"each, got {got}",
+                "vehicles", f"needs 2 to {MAX_VEHICLES} vehicles (a dict by name), got {got}"
             )
-        for key, item in zip(VEHICLE_KEYS, value, strict=True):
+        if names is None:
+            names = DEFAULT_NAMES[: len(value)]
+        if len(names) != len(value):
+            raise InputError("names", f"gives {len(names)} names for {len(value)} vehicles")
+        for name in names:
+            check_name("vehicles", name)
+        if len(set(names)) != len(names):
+            raise InputError("vehicles", f"names a vehicle twice: {', '.join(names)}")
+        for key, item in zip(names, value, strict=True):
+            if not isinstance(item, Vehicle):
+                raise InputError(f"vehicles.{key}", f"must be a Vehicle, got {item!r}")
+        _set(self, "vehicles", tuple(value))
+        _set(self, "names", tuple(names))
+        return self.vehicles
+
+    def _pair_names(self) -> None:
+        pair = self.impact.pair
+        if pair is None:
+            pair = self.names[:2]
+            normal = self.impact.contact_normal
+            if isinstance(normal, str) and normal not in pair and normal in ("A", "B"):
+                # "A"/"B" name the first/second of the pair, whatever the vehicles' names
+                normal = pair[("A", "B").index(normal)]
+            try:
+                _set(self, "impact", replace(self.impact, pair=pair, contact_normal=normal))
+            except InputError as exc:
+                raise exc.within("impact") from None
+            return
+        for name in pair:
+            if name not in self.names:
+                raise InputError(
+                    "impact.pair", f"{name!r} is not a vehicle (vehicles: {', '.join(self.names)})"
+                )
+
+    def _per_vehicle(
+        self, name: str, value: object, kind: type, keys: tuple[str, ...]
+    ) -> tuple | None:
+        """A dict by name, or a sequence in the order of ``keys``, as a tuple in that order."""
+        if value is None:
+            return None
+        if isinstance(value, Mapping):
+            missing = [k for k in keys if k not in value]
+            extra = [k for k in value if k not in keys]
+            if missing or extra:
+                problem = f"has no {', '.join(missing)}" if missing else ""
+                if extra:
+                    problem += ("; " if problem else "") + f"names {', '.join(map(str, extra))}, "
+                    problem += f"not one of {', '.join(keys)}"
+                raise InputError(name, problem)
+            value = tuple(value[k] for k in keys)
+        if not isinstance(value, (tuple, list)) or len(value) != len(keys):
+            got = f"{len(value)}" if isinstance(value, (tuple, list)) else repr(value)
+            raise InputError(
+                name, f"needs one {kind.__name__} for each of {', '.join(keys)}, got {got}"
+            )
+        for key, item in zip(keys, value, strict=True):
             if not isinstance(item, kind):
                 raise InputError(f"{name}.{key}", f"must be a {kind.__name__}, got {item!r}")
-        pair = tuple(value)
-        _set(self, name, pair)
-        return pair
+        out = tuple(value)
+        _set(self, name, out)
+        return out
 
-    def _wrap_parts(self, vehicles: tuple[Vehicle, ...]) -> None:
+    # -- checks of the whole ---------------------------------------------------------------
+    def _check_others(self) -> None:
+        pre = self.pre_impact
+        assert pre is not None
+        given, wanted = set(pre.others), set(self.others)
+        for name in sorted(given - wanted):
+            where = "in the primary impact" if name in self.pair else "not a vehicle"
+            raise InputError(f"pre_impact.{name}", f"{where}: only other vehicles take a state")
+        for name in self.others:
+            if name not in given:
+                raise InputError(
+                    f"pre_impact.{name}",
+                    "is missing: every vehicle outside the primary impact needs its state "
+                    "(position_m, heading_deg, speed_kmh)",
+                )
+        if list(pre.others) != list(self.others):  # in the order of the vehicles
+            _set(self, "pre_impact", replace(pre, others={n: pre.others[n] for n in self.others}))
+
+    def _wrap_parts(self) -> None:
         pre = self.pre_impact
         assert pre is not None
         states = []
-        for state, vehicle in zip(pre.states(), vehicles, strict=True):
+        for state, vehicle in zip(pre.states(), self.pair_vehicles, strict=True):
             perim = vehicle.perimeter_m
             s = state.part_m
             if not 0.0 <= s < perim:
@@ -524,17 +683,22 @@ class Scenario:
         if states[0] is not pre.a or states[1] is not pre.b:
             _set(self, "pre_impact", replace(pre, a=states[0], b=states[1]))
 
+    def _crush_depth(self, name: str) -> float | None:
+        """The deepest measured crush of a vehicle (m), None if not measured."""
+        if self.crush is None or name not in self.pair:
+            return None
+        return max(self.crush[self.pair.index(name)].depths_m)
+
     def _check_evidence(
         self, vehicles: tuple[Vehicle, ...], evidence: tuple[RestEvidence, ...]
     ) -> None:
-        crush = self._pair("crush", self.crush, CrushEvidence)
-        for i, (key, vehicle, ev) in enumerate(zip(VEHICLE_KEYS, vehicles, evidence, strict=True)):
+        for key, vehicle, ev in zip(self.names, vehicles, evidence, strict=True):
             measured = math.dist(ev.front_m, ev.rear_m)
             spacing = vehicle.length_m  # the centres of the front and rear faces
-            shortened = (
-                max(crush[i].depths_m) if crush and crush[i].face in ("front", "rear") else 0.0
-            )
-            low = spacing * (1.0 - MARKER_SPACING_TOLERANCE) - shortened
+            depth = self._crush_depth(key)
+            c = self.crush[self.pair.index(key)] if depth is not None and self.crush else None
+            shortened = depth if c is not None and c.face in ("front", "rear") else 0.0
+            low = spacing * (1.0 - MARKER_SPACING_TOLERANCE) - (shortened or 0.0)
             if not low <= measured <= spacing * (1.0 + MARKER_SPACING_TOLERANCE):
                 extra = f" and {shortened:g} m of crush" if shortened else ""
                 raise InputError(
@@ -544,19 +708,26 @@ class Scenario:
                     f"{100 * MARKER_SPACING_TOLERANCE:g} %{extra}): give the positions of the "
                     "centres of its front and rear faces",
                 )
-        overlap = rest_overlap_m(vehicles, evidence)  # type: ignore[arg-type]
-        crushed = sum(max(c.depths_m) for c in crush) if crush else UNMEASURED_CRUSH_M
-        allowed = REST_OVERLAP_TOLERANCE_M + crushed
-        if overlap > allowed:
-            where = "the crush measured in [crush]" if crush else "unmeasured crush"
-            raise InputError(
-                "evidence",
-                f"the rest outlines of A and B placed on the markers overlap by {overlap:.2f} m, "
-                f"more than {where} can explain (at most {allowed:.2f} m): check the markers",
-            )
+        n = len(vehicles)
+        for i in range(n):
+            for j in range(i + 1, n):
+                overlap = rest_overlap_m((vehicles[i], vehicles[j]), (evidence[i], evidence[j]))
+                di, dj = self._crush_depth(self.names[i]), self._crush_depth(self.names[j])
+                measured = di is not None and dj is not None
+                crushed = di + dj if di is not None and dj is not None else UNMEASURED_CRUSH_M
+                allowed = REST_OVERLAP_TOLERANCE_M + crushed
+                if overlap > allowed:
+                    where = "the crush measured in [crush]" if measured else "unmeasured crush"
+                    a, b = self.names[i], self.names[j]
+                    raise InputError(
+                        "evidence",
+                        f"the rest outlines of {a} and {b} placed on the markers overlap by "
+                        f"{overlap:.2f} m, more than {where} can explain (at most "
+                        f"{allowed:.2f} m): check the markers",
+                    )
 
-    def _check_crush(self, vehicles: tuple[Vehicle, ...], crush: tuple[CrushEvidence, ...]) -> None:
-        for key, vehicle, c in zip(VEHICLE_KEYS, vehicles, crush, strict=True):
+    def _check_crush(self, crush: tuple[CrushEvidence, ...]) -> None:
+        for key, vehicle, c in zip(self.pair, self.pair_vehicles, crush, strict=True):
             face_m, depth_m = _crush_dimensions(vehicle, c.face)
             if c.width_m > face_m * (1.0 + CRUSH_WIDTH_TOLERANCE):
                 raise InputError(
@@ -581,12 +752,31 @@ class Scenario:
             if not has_crush and value != default:
                 raise InputError(name, "weighs crush evidence, but the scenario has none")
 
-    def _check_search(
-        self, vehicles: tuple[Vehicle, ...], crush: tuple[CrushEvidence, ...] | None
-    ) -> None:
+    def _check_search(self, crush: tuple[CrushEvidence, ...] | None) -> None:
         assert self.search is not None
         bounds = dict(self.search.bounds)
-        for key, vehicle in zip(VEHICLE_KEYS, vehicles, strict=True):
+        for name in bounds:
+            key, _, quantity = name.partition(".")
+            if not quantity:
+                continue
+            where = f"search.bounds.{gene_field(name)}"
+            if key not in self.names:
+                raise InputError(
+                    where, f"{key!r} is not a vehicle (vehicles: {', '.join(self.names)})"
+                )
+            if key in self.pair and quantity not in PAIR_GENES:
+                raise InputError(
+                    where,
+                    f"{key} is in the primary impact, anchored by its collided part: its genes "
+                    f"are {', '.join(PAIR_GENES)}",
+                )
+            if key not in self.pair and quantity not in FREE_GENES:
+                raise InputError(
+                    where,
+                    f"{key} is not in the primary impact ({' and '.join(self.pair)}): its genes "
+                    f"are {', '.join(FREE_GENES)}",
+                )
+        for key, vehicle in zip(self.pair, self.pair_vehicles, strict=True):
             for gene in STIFFNESS_GENES:
                 if crush is None and f"{key}.{gene}" in bounds:
                     raise InputError(

@@ -2,7 +2,7 @@
 
 The main process keeps every evaluated candidate (the cache that makes a resumed run
 exact, and that goes into each checkpoint); each worker holds one Pymunk space of at most
-:data:`pymrecon.parallel.workers.MAX_SPACE_CANDIDATES` candidates. The per-item figures
+:data:`pymrecon.parallel.chunks.MAX_SPACE_CANDIDATES` candidates. The per-item figures
 are measured (``python tools/bench_memory.py`` prints them) and rounded up.
 """
 
@@ -10,16 +10,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pymrecon.parallel.workers import MAX_SPACE_CANDIDATES, spaces_for
+from pymrecon.parallel.chunks import MAX_SPACE_CANDIDATES, spaces_for
 
 MB = 1 << 20
 #: Resident memory of a process that has loaded pymrecon (numpy, numba, pymunk, deap;
 #: measured: about 150 MB).
 PROCESS_BYTES = 250 * MB
-#: The cache entry of one evaluated candidate, with its share of a checkpoint being
-#: written (its row and its JSON text), for n genes: bytes = a + b n (measured: 1.6 kB
-#: for 9 genes).
-EVALUATION_BYTES = (400, 200)
+#: The cache entry of one evaluated candidate (its genes and its evaluation record:
+#: residuals, moved genes), with its share of a checkpoint being written (its row and its
+#: JSON text), for n genes: bytes = a + b n (measured: 1.6 kB for 9 genes with a penalised
+#: number as the evaluation; the record adds about 0.7 kB: a peak of 429 MB instead of
+#: 375 MB for 80 000 evaluations of 8 genes, tools/bench_memory.py's estimate run).
+EVALUATION_BYTES = (1000, 200)
 #: One candidate's two bodies, shapes and rows in a Pymunk space, and its search record
 #: (measured: about 9 kB).
 SPACE_CANDIDATE_BYTES = 40_000

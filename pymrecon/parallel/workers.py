@@ -1,12 +1,15 @@
-"""Worker processes that evaluate candidates: how many can work, and a pool that never
-outlives its run.
+"""Worker processes that evaluate candidates: how many can work, and a runner on a pool of
+them that never outlives its run.
 
 Workers die with the process that started them, whatever kills it (``SIGKILL``
 included): on Linux the kernel sends them ``SIGKILL`` when their parent dies
 (``PR_SET_PDEATHSIG``), elsewhere a watchdog thread ends them. They ignore Ctrl-C and
 ``SIGTERM``, which are the main process's to handle (it ends the generation, writes the
 checkpoint, then stops them). A run that is aborted kills its workers at once instead of
-waiting for the batch they are busy with.
+waiting for the batch they are busy with. A worker that dies (killed, out of memory) is
+replaced by a new pool and the chunks it and the others had not finished are evaluated
+again, at most :attr:`ProcessRunner.RETRIES` times in one batch; then
+:class:`WorkerError` says what happened.
 """
 
 from __future__ import annotations
@@ -14,22 +17,29 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import logging
-import math
 import os
 import signal
 import threading
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
-from typing import Any
+from typing import Any, TypeVar
+
+from pymrecon.parallel.chunks import MAX_SPACE_CANDIDATES, spaces_for
+
+__all__ = [
+    "MAX_SPACE_CANDIDATES",
+    "ProcessRunner",
+    "WorkerError",
+    "available_cores",
+    "spaces_for",
+    "usable_workers",
+]
 
 log = logging.getLogger("pymrecon")
-
-#: Candidates simulated in one Pymunk space at most: a larger batch is split into more
-#: spaces (by its size alone, so the split never depends on the worker count). Bounds a
-#: worker's memory and lets a long generation report its progress.
-MAX_SPACE_CANDIDATES = 500
+T = TypeVar("T")
+R = TypeVar("R")
 _PR_SET_PDEATHSIG = 1
 
 
@@ -39,21 +49,6 @@ def available_cores() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):
         return max(1, os.cpu_count() or 1)
-
-
-def spaces_for(candidates: int, evaluation_spaces: int) -> int:
-    """How many Pymunk spaces a batch of ``candidates`` is split into."""
-    if candidates <= 0:
-        return 1
-    needed = math.ceil(candidates / MAX_SPACE_CANDIDATES)
-    return max(1, min(max(evaluation_spaces, needed), candidates))
-
-
-def split(items: Sequence[Any], parts: int) -> list[Sequence[Any]]:
-    """``items`` in ``parts`` consecutive slices of (nearly) equal length."""
-    n = max(1, min(parts, len(items)))
-    edges = [round(i * len(items) / n) for i in range(n + 1)]
-    return [items[edges[i] : edges[i + 1]] for i in range(n)]
 
 
 def usable_workers(requested: int, largest_batch: int, evaluation_spaces: int) -> tuple[int, str]:
@@ -110,12 +105,46 @@ class WorkerError(RuntimeError):
     """Worker processes kept dying: the run stops (its last checkpoint is kept)."""
 
 
-class WorkerPool:
-    """A process pool that is rebuilt when a worker dies, the lost work done again
-    (evaluation is deterministic, so the result is the same). Leaving its ``with`` block
-    through an exception (Ctrl-C twice, an error) kills the workers at once."""
+def _how_it_died(exit_codes: Sequence[int]) -> str:
+    """The exit of dead workers in words ("killed by SIGKILL", "exit code 1")."""
+    words = []
+    for code in exit_codes:
+        if code < 0:
+            try:
+                words.append(f"killed by {signal.Signals(-code).name}")
+            except ValueError:
+                words.append(f"killed by signal {-code}")
+        else:
+            words.append(f"exit code {code}")
+    return ", ".join(dict.fromkeys(words)) or "no exit status known"
 
-    ATTEMPTS = 3
+
+def _dead_exit_codes(processes: Sequence[Any], wait_s: float = 1.0) -> list[int]:
+    """Exit codes of the workers of a broken pool, without those of the ones the pool's
+    own clean-up ended (0, or SIGTERM) after another one died. The clean-up ends them all
+    and may be reaping them as we look, so each is given up to ``wait_s`` to show its code."""
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline and any(_exit_code(p) is None for p in processes):
+        time.sleep(0.01)
+    codes = [c for c in map(_exit_code, processes) if c is not None]
+    return [c for c in codes if c not in (0, -signal.SIGTERM)] or codes
+
+
+def _exit_code(process: Any) -> int | None:
+    try:
+        return process.exitcode
+    except (OSError, ValueError, AttributeError, AssertionError):
+        return None
+
+
+class ProcessRunner:
+    """A runner on ``workers`` worker processes (a :class:`ProcessPoolExecutor`), rebuilt
+    when a worker dies, the unfinished chunks evaluated again (evaluation is
+    deterministic, so the result is the same). Leaving its ``with`` block through an
+    exception (Ctrl-C twice, an error) kills the workers at once."""
+
+    #: New pools a batch may need before the run gives up (each after a worker died).
+    RETRIES = 2
 
     def __init__(self, workers: int) -> None:
         self.workers = workers
@@ -126,28 +155,51 @@ class WorkerPool:
 
     def map(
         self,
-        fn: Callable[[Any], Any],
-        parts: Sequence[Any],
-        on_result: Callable[[Any], None] | None = None,
-    ) -> list[Any]:
-        """``fn`` of every part, in order; ``on_result`` sees each result as it arrives."""
-        done: list[Any] = []
-        for _ in range(self.ATTEMPTS):
+        fn: Callable[[T], R],
+        items: Sequence[T],
+        on_result: Callable[[R], None] | None = None,
+    ) -> list[R]:
+        """``fn`` of every item, in order; ``on_result`` sees each result as it is
+        collected. A dead worker costs a new pool and the unfinished items again."""
+        results: dict[int, R] = {}
+        for attempt in range(self.RETRIES + 1):
+            todo = [i for i in range(len(items)) if i not in results]
+            futures: dict[int, Future[R]] = {i: self.executor.submit(fn, items[i]) for i in todo}
+            workers = self._processes()  # held here: a broken pool forgets its own
             try:
-                for out in self.executor.map(fn, parts[len(done) :]):
-                    done.append(out)
+                for i in todo:
+                    results[i] = futures[i].result()
                     if on_result is not None:
-                        on_result(out)
-                return done
+                        on_result(results[i])
+                return [results[i] for i in range(len(items))]
             except BrokenProcessPool:
-                log.warning("a worker process died; evaluating its candidates again")
+                died = _how_it_died(_dead_exit_codes(workers))
+                for i in todo:  # what finished before the pool broke is kept
+                    f = futures[i]
+                    if i not in results and f.done() and not f.cancelled() and not f.exception():
+                        results[i] = f.result()
+                        if on_result is not None:
+                            on_result(results[i])
                 self.kill()
                 self.executor = self._new()
-        raise WorkerError(f"worker processes died {self.ATTEMPTS} times in one generation")
+                left = len(items) - len(results)
+                if attempt < self.RETRIES:
+                    log.warning(
+                        f"a worker process died ({died}); evaluating the {left} unfinished "
+                        f"chunk{'s' if left != 1 else ''} of the batch again in a new pool"
+                    )
+        raise WorkerError(
+            f"worker processes died {self.RETRIES + 1} times while evaluating one batch "
+            f"(the last time: {died}); out of memory, or killed from outside?"
+        )
+
+    def _processes(self) -> list[Any]:
+        """The pool's worker processes (started with its first task)."""
+        return list((getattr(self.executor, "_processes", None) or {}).values())
 
     def kill(self) -> None:
         """Stop every worker now, busy or not."""
-        processes = list((getattr(self.executor, "_processes", None) or {}).values())
+        processes = self._processes()
         for process in processes:
             with contextlib.suppress(OSError, ValueError, AttributeError):
                 process.kill()
@@ -156,11 +208,15 @@ class WorkerPool:
             with contextlib.suppress(OSError, ValueError, AttributeError, AssertionError):
                 process.join(timeout=2.0)
 
-    def __enter__(self) -> WorkerPool:
+    def close(self) -> None:
+        """Shut the pool down, waiting for its workers to finish."""
+        self.executor.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> ProcessRunner:
         return self
 
     def __exit__(self, kind: type[BaseException] | None, *exc: object) -> None:
         if kind is None:
-            self.executor.shutdown(wait=True, cancel_futures=True)
+            self.close()
         else:
             self.kill()

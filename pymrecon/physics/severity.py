@@ -18,7 +18,7 @@ from pymrecon.core.crush import (
     principal_direction_of_force,
 )
 from pymrecon.errors import InputError
-from pymrecon.model.scenario import VEHICLE_KEYS, CrushEvidence
+from pymrecon.model.scenario import CrushEvidence
 from pymrecon.physics.crash import Crash
 
 
@@ -37,14 +37,14 @@ def crush_of(
     crush: tuple[CrushEvidence, CrushEvidence],
     crash: Crash | None,
     stiffness: Mapping[str, float],
+    names: tuple[str, str] = ("A", "B"),
 ) -> tuple[VehicleCrush, VehicleCrush]:
-    """Both vehicles' crush energy and force. ``stiffness`` holds searched coefficients by
-    gene name ("B.stiffness_a_npm", ...), else the evidence's own values are used; without
-    ``crash`` no direction correction is made."""
+    """Both vehicles' crush energy and force: the two vehicles of the primary impact, named
+    ``names``. ``stiffness`` holds searched coefficients by gene name ("B.stiffness_a_npm",
+    ...), else the evidence's own values are used; without ``crash`` no direction
+    correction is made."""
     out = []
-    for key, c, vc in zip(
-        VEHICLE_KEYS, crush, crash.vehicles() if crash else (None, None), strict=True
-    ):
+    for key, c, vc in zip(names, crush, crash.vehicles() if crash else (None, None), strict=True):
         a = stiffness.get(f"{key}.stiffness_a_npm", c.stiffness_a_npm)
         b = stiffness.get(f"{key}.stiffness_b_npm2", c.stiffness_b_npm2)
         if a is None or b is None:

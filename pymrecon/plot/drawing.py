@@ -1,4 +1,5 @@
-"""Shared drawing pieces: colours, vehicle outlines with wheels, poses from evidence."""
+"""Shared drawing pieces: colours, vehicle outlines with wheels, poses from evidence, and
+the secondary impacts a motion reports."""
 
 from __future__ import annotations
 
@@ -8,14 +9,19 @@ import warnings
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from matplotlib.colors import to_hex, to_rgb
 from numpy.typing import NDArray
 
 from pymrecon.core.frames import local_to_global
-from pymrecon.model.scenario import VEHICLE_KEYS, RestEvidence
+from pymrecon.model.scenario import PreImpact, RestEvidence
 from pymrecon.model.vehicle import Vehicle
+
+if TYPE_CHECKING:
+    from pymrecon.motion.pymunk.engine import Trajectory
+    from pymrecon.physics.crash import Crash
 
 Vec = NDArray[np.float64]
 
@@ -50,9 +56,31 @@ NAMED_COLOURS = {
     "turquoise": "#17a2b8",
     "cyan": "#17a2b8",
 }
-#: For vehicles whose name gives no colour, in this order (the first the other vehicle
-#: does not already have).
+#: For vehicles whose name gives no colour, in this order (the first the other vehicles
+#: do not already have): vehicle i tries PALETTE[i] first, then the others in turn.
 PALETTE = ("#1f5fbf", "#c0392b", "#2e8b3a", "#e67e22", "#7d3c98")
+#: Further colours for scenes of many vehicles, tried after PALETTE (a sixth nameless
+#: vehicle, or one whose palette colours are all taken): with PALETTE, 22 colours no two
+#: of which look alike (:meth:`VehicleColour.resembles`).
+MORE_COLOURS = (
+    "#17a2b8",
+    "#8b5a2b",
+    "#e377c2",
+    "#1c1c1c",
+    "#1f2f6f",
+    "#800000",
+    "#7f7f7f",
+    "#006d5b",
+    "#ff00ff",
+    "#6b8e23",
+    "#9467bd",
+    "#98df8a",
+    "#1b9e77",
+    "#e7298a",
+    "#8ca252",
+    "#d6616b",
+    "#6baed6",
+)
 _COLOUR_WORD = re.compile(r"\b(" + "|".join(NAMED_COLOURS) + r")\b", re.IGNORECASE)
 
 
@@ -107,10 +135,11 @@ def colour_in_name(name: str) -> str | None:
 
 
 def vehicle_colours(vehicles: Sequence[Vehicle]) -> tuple[VehicleColour, ...]:
-    """The drawing colour of each vehicle: the colour its name says ("A (red saloon)" is
-    drawn red), else the default palette (A blue, B red). No two vehicles look alike: one
-    whose named colour resembles an earlier vehicle's gets the first palette colour unlike
-    all others instead."""
+    """The drawing colour of each vehicle, in order: the colour its name says ("A (red
+    saloon)" is drawn red), else the default palette (A blue, B red, then green, orange,
+    purple, then MORE_COLOURS). No two vehicles look alike: one whose named colour
+    resembles an earlier vehicle's gets the first palette colour unlike all others instead;
+    with more vehicles than distinct colours, the colour least like the others."""
     named = [colour_in_name(v.name) for v in vehicles]
     chosen: list[VehicleColour | None] = []
     for word in named:
@@ -118,17 +147,33 @@ def vehicle_colours(vehicles: Sequence[Vehicle]) -> tuple[VehicleColour, ...]:
         if colour is not None and any(c and c.resembles(colour) for c in chosen):
             colour = None
         chosen.append(colour)
+    pool = (*PALETTE, *MORE_COLOURS)
     for i, colour in enumerate(chosen):
         if colour is None:
-            options = [VehicleColour.of(c) for c in (PALETTE[i % len(PALETTE)], *PALETTE)]
-            chosen[i] = next(o for o in options if not any(c and c.resembles(o) for c in chosen))
+            options = [VehicleColour.of(c) for c in (pool[i % len(pool)], *pool)]
+            taken = [c for c in chosen if c is not None]
+            fits = next((o for o in options if not any(c.resembles(o) for c in taken)), None)
+            chosen[i] = fits or max(options, key=lambda o: _distance_to(o, taken))
     return tuple(c for c in chosen if c is not None)
 
 
-def vehicle_label(index: int, vehicle: Vehicle) -> str:
-    """The vehicle's name as shown in figures: "A" for a nameless A; its name if that starts
+def _distance_to(colour: VehicleColour, others: Sequence[VehicleColour]) -> float:
+    """How unlike ``colour`` is the most alike of ``others`` (RGB distance of fills or
+    lines, the smaller)."""
+
+    def distance(a: str, b: str) -> float:
+        return float(np.linalg.norm(np.subtract(to_rgb(a), to_rgb(b))))
+
+    return min(
+        (min(distance(colour.face, o.face), distance(colour.line, o.line)) for o in others),
+        default=math.inf,
+    )
+
+
+def vehicle_label(key: str, vehicle: Vehicle) -> str:
+    """The vehicle's name as shown in figures, from its scenario name ``key`` ("A", "van")
+    and its description: the key alone for a nameless vehicle; its name if that starts
     with the key ("A (red saloon)"); else "A: Name"."""
-    key = VEHICLE_KEYS[index]
     name = vehicle.name.strip()
     if not name or name == key:
         return key
@@ -182,3 +227,76 @@ def scale_bar_length(span: float, low: float = 0.10, high: float = 0.25) -> floa
     n = math.floor(math.log10(top))
     candidates = [m * 10.0**k for k in (n - 1, n) for m in (1, 2, 5)]
     return max(c for c in candidates if c <= top)
+
+
+def impact_poses(
+    names: Sequence[str], pair: Sequence[str], crash: Crash, pre_impact: PreImpact
+) -> list[tuple[Vec, float]]:
+    """Every vehicle's CM position and heading (rad) at the instant of the primary impact,
+    in the order of ``names``: the two of ``pair`` where the crash anchors them, every
+    other one at its own pre-impact state (``pre_impact.others[name]``)."""
+    at_impact = dict(zip(pair, crash.vehicles(), strict=True))
+    poses = []
+    for name in names:
+        if name in at_impact:
+            vc = at_impact[name]
+            poses.append((np.asarray(vc.position_m, dtype=float), float(vc.heading_rad)))
+        else:
+            state = pre_impact.others[name]
+            poses.append((np.array(state.position_m, dtype=float), math.radians(state.heading_deg)))
+    return poses
+
+
+def poses_at(trajectory: Trajectory, t: float) -> tuple[Vec, Vec]:
+    """CM positions (N, 2) and headings (N,) at time ``t`` (s), interpolated between the
+    trajectory's records (held at its ends)."""
+    times = trajectory.time_s
+    t = min(max(t, float(times[0])), float(times[-1]))
+    n = trajectory.position_m.shape[1]
+    pos = np.array(
+        [[np.interp(t, times, trajectory.position_m[:, i, k]) for k in (0, 1)] for i in range(n)]
+    )
+    heading = np.array([np.interp(t, times, trajectory.heading_rad[:, i]) for i in range(n)])
+    return pos, heading
+
+
+def secondary_impacts(motion: Any) -> tuple[Any, ...]:
+    """The secondary impacts a motion reports (each with ``time_s``, ``bodies`` (i, j) in
+    the scenario's order and ``impulse_ns``), in time order; none for a motion that does not
+    report them, or no motion."""
+    impacts = tuple(getattr(motion, "secondary_impacts", None) or ())
+    return tuple(sorted(impacts, key=lambda s: float(s.time_s)))
+
+
+def secondary_impact_label(impact: Any, names: Sequence[str]) -> str:
+    """The legend line of a secondary impact: "secondary impact B-van at 0.42 s", and the
+    impulse if reported."""
+    i, j = (int(b) for b in impact.bodies)
+    text = f"secondary impact {names[i]}-{names[j]} at {float(impact.time_s):.2f} s"
+    impulse = getattr(impact, "impulse_ns", None)
+    if impulse is not None and math.isfinite(float(impulse)):
+        text += f" ({float(impulse) / 1000:.2f} kN s)"
+    return text
+
+
+def _closest_on_segment(p: Vec, a: Vec, b: Vec) -> Vec:
+    ab = b - a
+    denom = float(ab @ ab)
+    u = 0.0 if denom == 0 else min(1.0, max(0.0, float((p - a) @ ab) / denom))
+    return a + u * ab
+
+
+def contact_point(first: Vec, second: Vec) -> Vec:
+    """Where two outlines (polygons (K, 2)) touch: the middle of their closest points (the
+    middle of the common stretch of two parallel faces; near the corner of one that dips
+    a little into the other)."""
+    pairs = []
+    for poly, other in ((first, second), (second, first)):
+        edges = list(zip(other, np.roll(other, -1, axis=0), strict=True))
+        for p in poly:
+            for a, b in edges:
+                q = _closest_on_segment(p, a, b)
+                pairs.append((float(np.hypot(*(p - q))), 0.5 * (p + q)))
+    nearest = min(d for d, _ in pairs)
+    tolerance = 1e-9 + 1e-6 * nearest
+    return np.mean([m for d, m in pairs if d <= nearest + tolerance], axis=0)

@@ -18,7 +18,7 @@ from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
 from pymrecon.core.crush import energy_equivalent_speed_mps, principal_direction_of_force
 from pymrecon.forward import ForwardResult
 from pymrecon.io.atomic import write_bytes_atomic
-from pymrecon.model.scenario import VEHICLE_KEYS, RestEvidence, Scenario
+from pymrecon.model.scenario import RestEvidence, Scenario
 from pymrecon.physics.crash import Crash
 from pymrecon.physics.severity import crush_of
 from pymrecon.plot.drawing import (
@@ -26,9 +26,14 @@ from pymrecon.plot.drawing import (
     WHEEL_COLOUR,
     VehicleColour,
     body_polygon,
+    contact_point,
+    impact_poses,
     pose_from_evidence,
+    poses_at,
     quiet_missing_glyphs,
     scale_bar_length,
+    secondary_impact_label,
+    secondary_impacts,
     vehicle_colours,
     vehicle_label,
     wheel_polygons,
@@ -95,6 +100,7 @@ def _add_vehicle(
     edge: str,
     alpha: float,
     ls: str = "-",
+    hatch: str | None = None,
     label: str | None = None,
     gid: str | None = None,
     zorder: float = 2,
@@ -107,6 +113,7 @@ def _add_vehicle(
         alpha=alpha,
         lw=1.5,
         ls=ls,
+        hatch=hatch,
         label=label,
         zorder=zorder,
     )
@@ -131,17 +138,23 @@ def _add_vehicle(
 #: Length of the velocity arrows in the scene (pre-impact velocity and delta-V), m per km/h.
 VELOCITY_ARROW_M_PER_KMH = 0.1
 DELTA_V_ARROW_M_PER_KMH = VELOCITY_ARROW_M_PER_KMH
+#: Secondary impacts named in the overlay's legend, at most (the later ones are marked
+#: and counted in one line).
+SECONDARY_IMPACTS_LISTED = 4
+SECONDARY_IMPACT_COLOUR = "#111111"
 
 
 def severity_lines(
     scenario: Scenario, crash: Crash, stiffness: Mapping[str, float] | None = None
 ) -> list[str]:
-    """The severity of the impact in words: energy dissipated, and per vehicle delta-V,
-    PDOF and (with crush evidence) crush energy and EES."""
+    """The severity of the primary impact in words: energy dissipated, and for each of its
+    two vehicles (by name) delta-V, PDOF and (with crush evidence) crush energy and EES."""
     lines = [f"impact dissipates {crash.energy_dissipated_j / 1000:.1f} kJ"]
-    crush = crush_of(scenario.crush, crash, stiffness or {}) if scenario.crush else None
+    crush = (
+        crush_of(scenario.crush, crash, stiffness or {}, scenario.pair) if scenario.crush else None
+    )
     for i, (key, vehicle, vc) in enumerate(
-        zip(VEHICLE_KEYS, scenario.vehicles, crash.vehicles(), strict=True)
+        zip(scenario.pair, scenario.pair_vehicles, crash.vehicles(), strict=True)
     ):
         pdof, clock = principal_direction_of_force(vc.delta_v_mps, vc.heading_rad)
         line = (
@@ -155,15 +168,38 @@ def severity_lines(
     return lines
 
 
+class _Legend:
+    """The overlay's legend entries, each under a vehicle (by index) or shared (None): two
+    vehicles keep the order they are drawn in; more are listed vehicle by vehicle."""
+
+    def __init__(self) -> None:
+        self.entries: list[tuple[int | None, Any]] = []
+
+    def add(self, group: int | None, artist: Any) -> Any:
+        self.entries.append((group, artist))
+        return artist
+
+    def handles(self, by_vehicle: bool) -> list[Any]:
+        if not by_vehicle:
+            return [a for _, a in self.entries]
+        last = 1 + max((g for g, _ in self.entries if g is not None), default=0)
+        ordered = sorted(
+            enumerate(self.entries), key=lambda e: (last if e[1][0] is None else e[1][0], e[0])
+        )
+        return [a for _, (_, a) in ordered]
+
+
 def _add_severity(
     ax: Any,
     scenario: Scenario,
     crash: Crash,
     stiffness: Mapping[str, float] | None,
     colours: Sequence[VehicleColour],
+    legend: _Legend,
 ) -> None:
-    """Delta-V arrows from each CM at impact, and the severity in a corner box."""
-    for i, vc in enumerate(crash.vehicles()):
+    """Delta-V arrows from the CM at impact of each vehicle of the primary impact, and the
+    severity in a corner box."""
+    for key, i, vc in zip(scenario.pair, scenario.pair_index, crash.vehicles(), strict=True):
         dv = DELTA_V_ARROW_M_PER_KMH * mps_to_kmh(1.0) * np.asarray(vc.delta_v_mps)
         ax.annotate(
             "",
@@ -173,7 +209,8 @@ def _add_severity(
             zorder=7,
         )
         ax.update_datalim([vc.position_m + dv])
-        ax.plot([], [], color=colours[i].line, lw=2.0, label=f"{VEHICLE_KEYS[i]} delta-V")
+        (line,) = ax.plot([], [], color=colours[i].line, lw=2.0, label=f"{key} delta-V")
+        legend.add(i, line)
     ax.text(
         0.99,
         0.01,
@@ -187,17 +224,40 @@ def _add_severity(
     )
 
 
-def _add_pre_impact_velocity(ax: Any, crash: Crash, colours: Sequence[VehicleColour]) -> None:
-    """Each vehicle's velocity just before the impact: a broad arrow from its CM (gid
-    ``pre_impact_velocity_A`` / ``_B``, VELOCITY_ARROW_M_PER_KMH long per km/h) with the
-    speed at its tip."""
-    for i, vc in enumerate(crash.vehicles()):
-        key = VEHICLE_KEYS[i]
-        velocity_kmh = mps_to_kmh(1.0) * np.asarray(vc.velocity_before_mps, dtype=float)
+def _pre_impact_velocities(
+    scenario: Scenario, forward: ForwardResult
+) -> list[tuple[int, np.ndarray, np.ndarray]]:
+    """(vehicle index, CM, velocity in km/h) just before the primary impact: its two
+    vehicles', then every other moving vehicle's (a standing one has no arrow)."""
+    out = [
+        (i, np.asarray(vc.position_m, dtype=float), mps_to_kmh(1.0) * vc.velocity_before_mps)
+        for i, vc in zip(scenario.pair_index, forward.crash.vehicles(), strict=True)
+    ]
+    for name, state in forward.pre_impact.others.items():
+        if state.speed_kmh > 0 and name in scenario.names:
+            direction = math.radians(state.heading_deg + state.sideslip_deg)
+            velocity = state.speed_kmh * np.array([math.cos(direction), math.sin(direction)])
+            out.append((scenario.names.index(name), np.array(state.position_m), velocity))
+    return out
+
+
+def _add_pre_impact_velocity(
+    ax: Any,
+    scenario: Scenario,
+    forward: ForwardResult,
+    colours: Sequence[VehicleColour],
+    legend: _Legend,
+) -> None:
+    """Each moving vehicle's velocity just before the impact: a broad arrow from its CM (gid
+    ``pre_impact_velocity_A``, ``_B``, ... by name, VELOCITY_ARROW_M_PER_KMH long per km/h)
+    with the speed at its tip."""
+    for i, position, velocity in _pre_impact_velocities(scenario, forward):
+        key = scenario.names[i]
+        velocity_kmh = np.asarray(velocity, dtype=float)
         speed_kmh = float(np.hypot(*velocity_kmh))
-        tip = vc.position_m + VELOCITY_ARROW_M_PER_KMH * velocity_kmh
+        tip = position + VELOCITY_ARROW_M_PER_KMH * velocity_kmh
         arrow = FancyArrowPatch(
-            posA=tuple(vc.position_m),
+            posA=tuple(position),
             posB=tuple(tip),
             arrowstyle="simple,head_length=0.9,head_width=0.9,tail_width=0.3",
             mutation_scale=12,
@@ -211,7 +271,8 @@ def _add_pre_impact_velocity(ax: Any, crash: Crash, colours: Sequence[VehicleCol
         )
         arrow.set_gid(f"pre_impact_velocity_{key}")
         ax.add_patch(arrow)
-        ax.update_datalim([vc.position_m, tip])
+        legend.add(i, arrow)
+        ax.update_datalim([position, tip])
         direction = velocity_kmh / speed_kmh if speed_kmh > 0 else np.array([1.0, 0.0])
         ax.annotate(
             f"{speed_kmh:.1f} km/h",
@@ -225,6 +286,88 @@ def _add_pre_impact_velocity(ax: Any, crash: Crash, colours: Sequence[VehicleCol
             bbox={"boxstyle": "round,pad=0.15", "facecolor": "white", "alpha": 0.8, "lw": 0},
             zorder=8,
         )
+
+
+def _add_secondary_impacts(
+    ax: Any,
+    scenario: Scenario,
+    forward: ForwardResult,
+    colours: Sequence[VehicleColour],
+    legend: _Legend,
+) -> None:
+    """Each secondary impact the motion reports, numbered in time order: a marker where the
+    two vehicles touch (gid ``secondary_impact_K``, K from 0) with its number beside it,
+    named in the legend ("1: secondary impact B-van at 0.42 s (7.63 kN s)"), and, for the
+    first SECONDARY_IMPACTS_LISTED, both vehicles' outlines at its time (thin, dotted, gid
+    ``secondary_impact_K_NAME``)."""
+    motion = forward.motion
+    impacts = secondary_impacts(motion)
+    if motion is None or not impacts:
+        return
+    names = scenario.names
+    for k, impact in enumerate(impacts):
+        listed = k < SECONDARY_IMPACTS_LISTED
+        pos, heading = poses_at(motion.trajectory, float(impact.time_s))
+        outlines = []
+        for i in (int(b) for b in impact.bodies):
+            outline = body_polygon(scenario.vehicles[i], pos[i], float(heading[i]))
+            outlines.append(outline)
+            if not listed:
+                continue
+            patch = Polygon(
+                outline,
+                closed=True,
+                facecolor="none",
+                edgecolor=colours[i].line,
+                lw=0.9,
+                ls=":",
+                zorder=3.5,
+            )
+            patch.set_gid(f"secondary_impact_{k}_{names[i]}")
+            ax.add_patch(patch)
+        point = contact_point(*outlines)
+        (marker,) = ax.plot(
+            point[0],
+            point[1],
+            marker="X",
+            ms=11,
+            color=SECONDARY_IMPACT_COLOUR,
+            mec="white",
+            mew=1.0,
+            ls="none",
+            zorder=7.5,
+            label=f"{k + 1}: {secondary_impact_label(impact, names)}" if listed else "_nolegend_",
+        )
+        marker.set_gid(f"secondary_impact_{k}")
+        number = ax.annotate(
+            f"{k + 1}",
+            xy=tuple(point),
+            xytext=(6.0, 5.0),
+            textcoords="offset points",
+            fontsize=7.5,
+            fontweight="bold",
+            color=SECONDARY_IMPACT_COLOUR,
+            bbox={"boxstyle": "round,pad=0.1", "facecolor": "white", "alpha": 0.75, "lw": 0},
+            zorder=8,
+        )
+        number.set_gid(f"secondary_impact_{k}_number")
+        ax.update_datalim([point])
+        if listed:
+            legend.add(None, marker)
+    more = len(impacts) - SECONDARY_IMPACTS_LISTED
+    if more > 0:
+        first = SECONDARY_IMPACTS_LISTED + 1
+        numbers = f"{first}" if more == 1 else f"{first} to {len(impacts)}"
+        (line,) = ax.plot(
+            [],
+            [],
+            marker="X",
+            ms=8,
+            color=SECONDARY_IMPACT_COLOUR,
+            ls="none",
+            label=f"{numbers}: {more} later secondary impact{'s' if more > 1 else ''}",
+        )
+        legend.add(None, line)
 
 
 def _add_scale_bar(ax: Any) -> None:
@@ -248,53 +391,93 @@ def _add_scale_bar(ax: Any) -> None:
 def rest_overlay_figure(
     scenario: Scenario,
     forward: ForwardResult,
-    evidence: tuple[RestEvidence, RestEvidence] | None = None,
+    evidence: Sequence[RestEvidence] | None = None,
     title: str = "",
     stiffness: Mapping[str, float] | None = None,
 ) -> Figure:
     """The scene: impact configuration with each vehicle's velocity before and change of
-    velocity (delta-V) in the impact, CM paths, measured (light) and simulated rest
-    outlines, and the severity of the impact (``stiffness``: searched crush coefficients by
-    gene name). Each vehicle is drawn in the colour its name gives (see
-    :func:`~pymrecon.plot.drawing.vehicle_colours`).
+    velocity (delta-V) in the primary impact, where every other vehicle stood (or moved) at
+    that instant, CM paths, measured (light) and simulated rest outlines, the secondary
+    impacts the motion reports, and the severity of the primary impact (``stiffness``:
+    searched crush coefficients by gene name). Each vehicle is drawn in the colour its
+    name gives (see :func:`~pymrecon.plot.drawing.vehicle_colours`); ``evidence`` is per
+    vehicle in the order of ``scenario.names`` (default: the scenario's).
 
-    Simulated rest outlines carry the gid ``simulated_rest_A`` / ``simulated_rest_B``.
+    Outlines carry gids by vehicle name: ``at_impact_A`` (the pair at the impact, dashed),
+    ``pre_impact_van`` (any other vehicle at its pre-impact state, dotted and hatched),
+    ``measured_rest_A`` and ``simulated_rest_A``.
     """
     with quiet_missing_glyphs():
         return _rest_overlay_figure(scenario, forward, evidence, title, stiffness)
 
 
+def _check_names(scenario: Scenario, forward: ForwardResult) -> None:
+    if tuple(forward.names) != tuple(scenario.names):
+        raise ValueError(
+            f"the forward result is of vehicles {', '.join(forward.names)}, the scenario's are "
+            f"{', '.join(scenario.names)}"
+        )
+
+
 def _rest_overlay_figure(
     scenario: Scenario,
     forward: ForwardResult,
-    evidence: tuple[RestEvidence, RestEvidence] | None,
+    evidence: Sequence[RestEvidence] | None,
     title: str,
     stiffness: Mapping[str, float] | None,
 ) -> Figure:
-    fig = Figure(figsize=(8.0, 6.5))
+    _check_names(scenario, forward)
+    many = len(scenario.names) > 2
+    fig = Figure(figsize=(11.0, 6.5) if many else (8.0, 6.5))
     ax = fig.add_subplot()
     evidence = evidence if evidence is not None else scenario.evidence
+    if evidence is not None and len(evidence) != len(scenario.names):
+        raise ValueError(
+            f"evidence gives {len(evidence)} rest positions for {len(scenario.names)} vehicles"
+        )
     crash = forward.crash
     place = crash.collision_place_m
     colours = vehicle_colours(scenario.vehicles)
-    for i, (key, vehicle, vc) in enumerate(
-        zip(VEHICLE_KEYS, scenario.vehicles, crash.vehicles(), strict=True)
+    legend = _Legend()
+    poses = impact_poses(scenario.names, scenario.pair, crash, forward.pre_impact)
+    for i, (key, vehicle, (at, heading_at)) in enumerate(
+        zip(scenario.names, scenario.vehicles, poses, strict=True)
     ):
         colour = colours[i]
-        _add_vehicle(
-            ax,
-            body_polygon(vehicle, vc.position_m, vc.heading_rad),
-            None,
-            face="none",
-            edge=colour.line,
-            alpha=0.9,
-            ls="--",
-            label=f"{vehicle_label(i, vehicle)} at impact",
-            zorder=3,
-        )
+        label = vehicle_label(key, vehicle)
+        if key in scenario.pair:
+            start = _add_vehicle(
+                ax,
+                body_polygon(vehicle, at, heading_at),
+                None,
+                face="none",
+                edge=colour.line,
+                alpha=0.9,
+                ls="--",
+                label=f"{label} at impact",
+                gid=f"at_impact_{key}",
+                zorder=3,
+            )
+        else:
+            standing = forward.pre_impact.others[key].speed_kmh == 0
+            start = _add_vehicle(
+                ax,
+                body_polygon(vehicle, at, heading_at),
+                None,
+                face="none",
+                edge=colour.line,
+                alpha=0.9,
+                ls=":",
+                hatch="///",
+                label=f"{label} {'standing' if standing else 'moving'} at impact",
+                gid=f"pre_impact_{key}",
+                zorder=3,
+            )
+            ax.plot(*at, marker="+", color=colour.line, ms=9, mew=1.5, zorder=5)
+        legend.add(i, start)
         if evidence is not None:
             cm, heading = pose_from_evidence(vehicle, evidence[i])
-            _add_vehicle(
+            measured = _add_vehicle(
                 ax,
                 body_polygon(vehicle, cm, heading),
                 wheel_polygons(vehicle, cm, heading),
@@ -305,11 +488,12 @@ def _rest_overlay_figure(
                 gid=f"measured_rest_{key}",
                 zorder=1,
             )
+            legend.add(i, measured)
             ax.plot(*np.array(evidence[i].points()).T, "x", color=colour.line, ms=7, zorder=5)
         if forward.motion is not None:
             m = forward.motion
             path = m.trajectory.position_m[:, i]
-            ax.plot(
+            (line,) = ax.plot(
                 path[:, 0],
                 path[:, 1],
                 "-",
@@ -319,8 +503,9 @@ def _rest_overlay_figure(
                 zorder=4,
                 label=f"{key} CM path",
             )
+            legend.add(i, line)
             pos, heading = m.rest_position_m[i], float(m.rest_heading_rad[i])
-            _add_vehicle(
+            simulated = _add_vehicle(
                 ax,
                 body_polygon(vehicle, pos, heading),
                 wheel_polygons(vehicle, pos, heading),
@@ -331,7 +516,8 @@ def _rest_overlay_figure(
                 gid=f"simulated_rest_{key}",
                 zorder=2,
             )
-    ax.plot(
+            legend.add(i, simulated)
+    (place_marker,) = ax.plot(
         place[0],
         place[1],
         marker="*",
@@ -341,6 +527,7 @@ def _rest_overlay_figure(
         label="collision place",
         zorder=6,
     )
+    legend.add(None, place_marker)
     normal = np.array([math.cos(crash.normal_angle_rad), math.sin(crash.normal_angle_rad)])
     ax.annotate(
         "",
@@ -349,9 +536,10 @@ def _rest_overlay_figure(
         arrowprops={"arrowstyle": "->", "color": "k", "lw": 1.2},
         zorder=6,
     )
-    _add_pre_impact_velocity(ax, crash, colours)
+    _add_pre_impact_velocity(ax, scenario, forward, colours, legend)
     if crash.feasible:
-        _add_severity(ax, scenario, crash, stiffness, colours)
+        _add_severity(ax, scenario, crash, stiffness, colours, legend)
+    _add_secondary_impacts(ax, scenario, forward, colours, legend)
     ax.set_aspect("equal", adjustable="datalim")
     ax.autoscale_view()
     ax.margins(0.08)
@@ -364,13 +552,27 @@ def _rest_overlay_figure(
         ),
         fontsize=10,
     )
-    ax.legend(
-        loc="upper left",
-        fontsize=8,
-        ncol=2,
-        title=f"velocity and delta-V arrows: 1 m per {1 / VELOCITY_ARROW_M_PER_KMH:g} km/h",
-        title_fontsize=8,
-    )
+    legend_title = f"velocity and delta-V arrows: 1 m per {1 / VELOCITY_ARROW_M_PER_KMH:g} km/h"
+    if many:  # beside the scene, vehicle by vehicle, so that it hides none of them
+        ax.legend(
+            handles=legend.handles(by_vehicle=True),
+            loc="upper left",
+            bbox_to_anchor=(1.02, 1.0),
+            borderaxespad=0.0,
+            fontsize=8,
+            ncol=1,
+            title=legend_title,
+            title_fontsize=8,
+        )
+    else:
+        ax.legend(
+            handles=legend.handles(by_vehicle=False),
+            loc="upper left",
+            fontsize=8,
+            ncol=2,
+            title=legend_title,
+            title_fontsize=8,
+        )
     fig.tight_layout()
     _add_scale_bar(ax)
     return fig

@@ -45,7 +45,7 @@ def forward_for_video(
     most = min(FRAME_RATE_RANGE_HZ[1], 1.0 / settings.dt_s)
     rate = max(settings.frame_rate_hz, min(fps / speed, most))
     settings = dataclasses.replace(settings, frame_rate_hz=rate)
-    return run_forward(scenario.vehicles, pre, impact, scenario.scene, settings)
+    return run_forward(scenario, pre, impact, settings)
 
 
 def render_motion(

@@ -15,24 +15,29 @@ import re
 import subprocess
 import sys
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from fractions import Fraction
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.legend import Legend
 from matplotlib.patches import Polygon
 from numpy.typing import NDArray
 
 from pymrecon.forward import ForwardResult
-from pymrecon.model.scenario import VEHICLE_KEYS, RestEvidence, Scenario
+from pymrecon.model.scenario import RestEvidence, Scenario
 from pymrecon.plot.drawing import (
     WHEEL_COLOUR,
     body_polygon,
+    contact_point,
+    impact_poses,
     pose_from_evidence,
+    poses_at,
     quiet_missing_glyphs,
+    secondary_impacts,
     vehicle_colours,
     vehicle_label,
     wheel_polygons,
@@ -48,17 +53,31 @@ _MARGIN_IN = {"left": 0.8, "right": 0.25, "top": 0.45, "bottom": 0.6}
 _FONT_PT = 9
 
 
+#: How long (simulated s) a secondary impact stays marked in the video after it begins.
+SECONDARY_MARK_S = 0.5
+
+
 def vehicle_summary(index: int, scenario: Scenario, forward: ForwardResult) -> str:
-    """The legend line of a vehicle, for example "A (red saloon): 70.0 km/h before impact,
-    at rest after 2.31 s" (the forward run's pre-impact speed and stop time; "still moving
-    at 30.00 s" if the time limit came first)."""
-    vc = forward.crash.vehicles()[index]
-    speed = mps_to_kmh(float(np.hypot(*vc.velocity_before_mps)))
-    text = f"{vehicle_label(index, scenario.vehicles[index])}: {speed:.1f} km/h before impact"
+    """The legend line of vehicle ``index`` (in the order of ``scenario.names``), for
+    example "A (red saloon): 70.0 km/h before impact, at rest after 2.31 s" (the forward
+    run's pre-impact speed and stop time; "still moving at 30.00 s" if the time limit came
+    first). A vehicle outside the primary impact has its own pre-impact state: "standing
+    before impact" if parked, and "not moved" if nothing moved it."""
+    key = scenario.names[index]
+    label = vehicle_label(key, scenario.vehicles[index])
+    if key in scenario.pair:
+        vc = forward.crash.vehicles()[scenario.pair.index(key)]
+        speed = mps_to_kmh(float(np.hypot(*vc.velocity_before_mps)))
+    else:
+        speed = float(forward.pre_impact.others[key].speed_kmh)
+    before = f"{speed:.1f} km/h before impact" if speed > 0 else "standing before impact"
+    text = f"{label}: {before}"
     motion = forward.motion
     if motion is None:
         return text
     stop = float(motion.stop_time_s[index])
+    if speed == 0 and stop == 0 and key not in scenario.pair:
+        return f"{text}, not moved"
     if math.isfinite(stop):
         return f"{text}, at rest after {stop:.2f} s"
     return f"{text}, still moving at {motion.end_time_s:.2f} s"
@@ -67,16 +86,20 @@ def vehicle_summary(index: int, scenario: Scenario, forward: ForwardResult) -> s
 class MotionRenderer:
     """Draws the motion of a forward result at any time ``t`` (s) into an RGBA array.
 
-    Each vehicle is drawn in the colour its name gives (see
-    :func:`~pymrecon.plot.drawing.vehicle_colours`) with its name beside it; the legend
-    below the axes gives each one's pre-impact speed and time to rest.
+    Every vehicle of the scenario is drawn in the colour its name gives (see
+    :func:`~pymrecon.plot.drawing.vehicle_colours`) with its name beside it; a vehicle
+    outside the primary impact also has a dashed outline where it stood at the impact. The
+    measured rest outlines (``evidence``, in the order of ``scenario.names``; default the
+    scenario's) are drawn light. The legend below the axes gives each vehicle's measured
+    rest and its pre-impact speed and time to rest. A secondary impact the motion reports
+    is marked where the vehicles touch for SECONDARY_MARK_S after it begins.
     """
 
     def __init__(
         self,
         scenario: Scenario,
         forward: ForwardResult,
-        evidence: tuple[RestEvidence, RestEvidence] | None = None,
+        evidence: Sequence[RestEvidence] | None = None,
         size: tuple[int, int] = (1280, 720),
         dpi: int = 100,
         title: str = "",
@@ -86,28 +109,60 @@ class MotionRenderer:
         width, height = size
         if width % 2 or height % 2:
             raise ValueError("video width and height must be even")
+        if tuple(forward.names) != tuple(scenario.names):
+            raise ValueError(
+                f"the forward result is of vehicles {', '.join(forward.names)}, the "
+                f"scenario's are {', '.join(scenario.names)}"
+            )
         self.size = size
         self.vehicles = scenario.vehicles
+        self.vehicle_names = scenario.names
         self.motion = forward.motion
         tr = forward.motion.trajectory
+        self.trajectory = tr
         self.times = tr.time_s
         self.positions = tr.position_m
         self.headings = tr.heading_rad
+        n = len(self.vehicles)
+        if self.positions.shape[1] != n:
+            raise ValueError(
+                f"the trajectory has {self.positions.shape[1]} vehicles, the scenario {n}"
+            )
         self.colours = vehicle_colours(self.vehicles)
         self.fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi)
         self.canvas = FigureCanvasAgg(self.fig)
         ax = self.fig.add_axes((0.0, 0.0, 1.0, 1.0))
         self.ax = ax
         evidence = evidence if evidence is not None else scenario.evidence
+        if evidence is not None and len(evidence) != n:
+            raise ValueError(f"evidence gives {len(evidence)} rest positions for {n} vehicles")
         # fixed limits: everything any frame will show, and the measured rest outlines
         points = [
             body_polygon(v, self.positions[f, i], self.headings[f, i])
             for f in range(len(self.times))
             for i, v in enumerate(self.vehicles)
         ]
-        handles = []
+        ghosts: list[Polygon | None] = [None] * n
+        self.starts: dict[str, Polygon] = {}
+        poses = impact_poses(scenario.names, scenario.pair, forward.crash, forward.pre_impact)
         for i, v in enumerate(self.vehicles):
             colour = self.colours[i]
+            key = scenario.names[i]
+            if key not in scenario.pair:  # where it stood (or was) at the impact
+                outline = body_polygon(v, *poses[i])
+                points.append(outline)
+                start = Polygon(
+                    outline,
+                    closed=True,
+                    facecolor="none",
+                    edgecolor=colour.line,
+                    lw=1.0,
+                    ls="--",
+                    zorder=1.5,
+                )
+                start.set_gid(f"start_{key}")
+                ax.add_patch(start)
+                self.starts[key] = start
             if evidence is not None:
                 cm, heading = pose_from_evidence(v, evidence[i])
                 outline = body_polygon(v, cm, heading)
@@ -120,16 +175,18 @@ class MotionRenderer:
                     alpha=0.6,
                     lw=1.5,
                     zorder=1,
-                    label=f"{VEHICLE_KEYS[i]} measured rest",
+                    label=f"{key} measured rest",
                 )
+                ghost.set_gid(f"measured_rest_{key}")
                 ax.add_patch(ghost)
-                handles.append(ghost)
+                ghosts[i] = ghost
         self.bodies = []
         self.wheels = []
         self.paths = []
         self.names = []
         for i, v in enumerate(self.vehicles):
             colour = self.colours[i]
+            key = scenario.names[i]
             body = Polygon(
                 body_polygon(v, self.positions[0, i], self.headings[0, i]),
                 closed=True,
@@ -139,9 +196,9 @@ class MotionRenderer:
                 zorder=3,
                 label=vehicle_summary(i, scenario, forward),
             )
+            body.set_gid(f"vehicle_{key}")
             ax.add_patch(body)
             self.bodies.append(body)
-            handles.insert(2 * i + 1 if evidence is not None else i, body)
             wheels = []
             for w in wheel_polygons(v, self.positions[0, i], self.headings[0, i]):
                 patch = Polygon(w, closed=True, facecolor=WHEEL_COLOUR, edgecolor="none", zorder=4)
@@ -151,7 +208,7 @@ class MotionRenderer:
             (line,) = ax.plot([], [], "-", color=colour.line, lw=1.0, alpha=0.7, zorder=2)
             self.paths.append(line)
             name = ax.annotate(
-                vehicle_label(i, v),
+                vehicle_label(key, v),
                 xy=(0.0, 0.0),
                 xytext=(0.0, 4.0),
                 textcoords="offset points",
@@ -174,15 +231,9 @@ class MotionRenderer:
             family="monospace",
             zorder=6,
         )
+        self._add_secondary_marks(scenario.names)
         # the legend below the axes, so that it never hides a vehicle
-        legend = self.fig.legend(
-            handles=handles,
-            loc="lower center",
-            bbox_to_anchor=(0.5, 0.0),
-            ncol=len(self.vehicles),
-            fontsize=_FONT_PT,
-            frameon=False,
-        )
+        legend = self._legend(ghosts, width)
         with quiet_missing_glyphs():
             legend_px = legend.get_window_extent(self.canvas.get_renderer()).height
         margin = {k: v * dpi for k, v in _MARGIN_IN.items()}
@@ -212,19 +263,64 @@ class MotionRenderer:
         ax.grid(True, alpha=0.3)
         ax.set_title(title or (scenario.name or "post-impact motion"))
 
+    def _legend(self, ghosts: Sequence[Polygon | None], width: int) -> Legend:
+        """The legend: a column per vehicle (its measured rest above its summary) if that
+        fits the frame's width, else a row per vehicle."""
+        columns = [
+            [g, b] if g is not None else [b] for g, b in zip(ghosts, self.bodies, strict=True)
+        ]
+        by_column = [h for column in columns for h in column]
+        legend = self._place_legend(by_column, len(columns))
+        if len(columns) > 2:
+            with quiet_missing_glyphs():
+                wide = legend.get_window_extent(self.canvas.get_renderer()).width > width
+            if wide:  # matplotlib fills columns first: entry k of every vehicle, then k + 1
+                legend.remove()
+                per_vehicle = len(columns[0])
+                by_row = [column[k] for k in range(per_vehicle) for column in columns]
+                legend = self._place_legend(by_row, per_vehicle)
+        return legend
+
+    def _place_legend(self, handles: list[Polygon], ncol: int) -> Legend:
+        return self.fig.legend(
+            handles=handles,
+            loc="lower center",
+            bbox_to_anchor=(0.5, 0.0),
+            ncol=ncol,
+            fontsize=_FONT_PT,
+            frameon=False,
+        )
+
+    def _add_secondary_marks(self, names: Sequence[str]) -> None:
+        """A marker where the vehicles of each reported secondary impact touch, shown from
+        its time for SECONDARY_MARK_S, with "B-van" in the time label."""
+        self.secondary: list[tuple[float, str, Any]] = []
+        for k, impact in enumerate(secondary_impacts(self.motion)):
+            t = float(impact.time_s)
+            pos, heading = self.pose(t)
+            i, j = (int(b) for b in impact.bodies)
+            point = contact_point(
+                body_polygon(self.vehicles[i], pos[i], heading[i]),
+                body_polygon(self.vehicles[j], pos[j], heading[j]),
+            )
+            (marker,) = self.ax.plot(
+                point[0],
+                point[1],
+                marker="X",
+                ms=12,
+                color="#111111",
+                mec="white",
+                mew=1.0,
+                ls="none",
+                zorder=5,
+                visible=False,
+            )
+            marker.set_gid(f"secondary_impact_{k}")
+            self.secondary.append((t, f"{names[i]}-{names[j]}", marker))
+
     def pose(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """CM positions (N, 2) and headings (N,) at time t, interpolated between records."""
-        t = min(max(t, float(self.times[0])), float(self.times[-1]))
-        pos = np.stack(
-            [
-                np.stack([np.interp(t, self.times, self.positions[:, i, k]) for k in (0, 1)])
-                for i in range(len(self.vehicles))
-            ]
-        )
-        heading = np.array(
-            [np.interp(t, self.times, self.headings[:, i]) for i in range(len(self.vehicles))]
-        )
-        return pos, heading
+        return poses_at(self.trajectory, t)
 
     def draw(self, t: float) -> NDArray[np.uint8]:
         """The frame at time t as an (height, width, 4) RGBA array (a view; copy to keep)."""
@@ -238,7 +334,16 @@ class MotionRenderer:
             self.paths[i].set_data(path[:, 0], path[:, 1])
             outline = self.bodies[i].get_xy()
             self.names[i].xy = (float(pos[i][0]), float(outline[:, 1].max()))
-        self.label.set_text(f"t = {t:5.2f} s")
+        hits = []
+        for start, pair, marker in self.secondary:
+            shown = start <= t < start + SECONDARY_MARK_S
+            marker.set_visible(shown)
+            if shown:
+                hits.append(pair)
+        text = f"t = {t:5.2f} s"
+        if hits:
+            text += "  secondary impact " + ", ".join(dict.fromkeys(hits))
+        self.label.set_text(text)
         with quiet_missing_glyphs():
             self.canvas.draw()
         return np.asarray(self.canvas.buffer_rgba())

@@ -1,14 +1,22 @@
 """Many post-impact simulations in one Pymunk space (a whole generation at once).
 
-Each candidate's pair of vehicles is placed on its own cell of a grid far apart, and its
-shapes only collide with shapes of the same candidate (collision filters), so candidates
-never touch each other. Every step reads all bodies as ``pymunk.batch`` does, computes every
-wheel force and every pair's gap in the compiled kernel (pymrecon.core.kernel) and writes
-the forces back, all in compiled code (:meth:`pymrecon.motion.pymunk.engine.Stepper.run`). A
-candidate whose vehicles are both at rest leaves the space and the work, at a cost that
-does not grow with the candidates left (:meth:`pymrecon.motion.pymunk.engine.Stepper.remove`).
-Results agree with :func:`pymrecon.motion.pymunk.engine.simulate_motion` to rounding, and do not
-depend on which other candidates share the space (tests/test_batch.py).
+Each candidate's N vehicles are placed on its own cell of a grid far apart, and its shapes
+only collide with shapes of the same candidate (collision filters), so candidates never
+touch each other; within a candidate any two vehicles may touch, as in
+:func:`pymrecon.motion.pymunk.engine.simulate_motion`. Every step reads all bodies as
+``pymunk.batch`` does, computes every tyre force and every pair's gap in the compiled
+kernel (pymrecon.core.kernel) and writes the forces back, all in compiled code
+(:meth:`pymrecon.motion.pymunk.stepper.Stepper.run`). A candidate whose vehicles are all
+at rest leaves the space and the work, at a cost that does not grow with the candidates
+left (:meth:`pymrecon.motion.pymunk.stepper.Stepper.remove`).
+
+Results agree with simulate_motion to rounding: positions are computed about the cell's
+origin, near 2^20 m, where a double resolves 2^-32 m (rest positions differ by up to some
+1e-9 m, two bodies or three). And the contact solver can take a candidate's contacts in
+another order, or its two shapes the other way round, depending on the other shapes in
+the space (Chipmunk's spatial index): a candidate with a later contact may differ in the
+last bits from one grouping of candidates to another (a few 1e-10 m); one without is the
+same bit for bit (tests/test_batch.py, tests/test_motion_many.py).
 """
 
 from __future__ import annotations
@@ -21,17 +29,14 @@ import numpy as np
 import pymunk
 from numpy.typing import NDArray
 
+from pymrecon.core.tyre_models import TyreModel
+from pymrecon.core.tyre_models.locked import LOCKED
 from pymrecon.model.scenario import Scene, SimulationSettings
-from pymrecon.motion.pymunk.engine import (
-    BATCH_READ,
-    BodyStart,
-    MotionConstants,
-    Stepper,
-    VehiclePairs,
-    add_vehicle,
-    new_space,
-    space_order,
-)
+from pymrecon.motion.pymunk.chipmunk import space_order
+from pymrecon.motion.pymunk.engine import default_held_pairs
+from pymrecon.motion.pymunk.motion_model import BodyStart, MotionModel
+from pymrecon.motion.pymunk.pairs import VehiclePairs, add_vehicle, candidate_pairs, new_space
+from pymrecon.motion.pymunk.stepper import Stepper
 
 Vec = NDArray[np.float64]
 
@@ -47,26 +52,35 @@ _CELLS_PER_ROW = int((2.0**20 - 2 * CELL_SPACING_M) // CELL_SPACING_M)
 
 @dataclass(frozen=True)
 class BatchRest:
-    """Where one candidate's vehicles came to rest."""
+    """Where one candidate's N vehicles came to rest (in the order of its starts)."""
 
-    rest_position_m: Vec  #: (2, 2)
-    rest_heading_rad: Vec  #: (2,)
+    rest_position_m: Vec  #: (N, 2)
+    rest_heading_rad: Vec  #: (N,)
     end_time_s: float
     time_limit_reached: bool
 
 
 def simulate_many(
-    candidates: Sequence[tuple[BodyStart, BodyStart]],
+    candidates: Sequence[Sequence[BodyStart]],
     scene: Scene,
     settings: SimulationSettings,
     *,
     contact_restitution: Sequence[float],
     contact_friction: Sequence[float],
+    held_pairs: Sequence[tuple[int, int]] | None = None,
+    tyre_model: TyreModel = LOCKED,
 ) -> list[BatchRest]:
-    """Simulate each candidate's two vehicles from their post-impact states to rest."""
+    """Simulate each candidate's vehicles (N each, the same N for all) from their start
+    states to rest. ``held_pairs`` (indices within a candidate; default (0, 1) for two
+    bodies, else none) are held as in simulate_motion, and so are the contacts: each
+    candidate's ``contact_restitution`` and ``contact_friction`` on its shapes."""
     k = len(candidates)
     if k == 0:
         return []
+    per = len(candidates[0])
+    if per < 1 or any(len(c) != per for c in candidates):
+        raise ValueError("every candidate needs the same number (at least one) of vehicles")
+    held = default_held_pairs(per) if held_pairs is None else tuple(held_pairs)
     dt = settings.dt_s
     if k > _CELLS_PER_ROW**2:
         raise ValueError(f"at most {_CELLS_PER_ROW**2} candidates fit one space")
@@ -78,9 +92,9 @@ def simulate_many(
     )
     space = new_space()
     bodies: list[tuple[pymunk.Body, pymunk.Shape]] = []
-    starts = [s for pair in candidates for s in pair]
+    starts = [s for candidate in candidates for s in candidate]
     for i, start in enumerate(starts):
-        c = i // 2
+        c = i // per
         body, shape = add_vehicle(
             space,
             start,
@@ -91,8 +105,9 @@ def simulate_many(
         bit = 1 << (c % 32)
         shape.filter = pymunk.ShapeFilter(categories=bit, mask=bit)
         bodies.append((body, shape))
-    pairs = VehiclePairs(space, bodies, [(2 * c, 2 * c + 1) for c in range(k)], held=True)
-    constants = MotionConstants.of(starts, scene, dt).packed(dt)
+    pair_list, held_flags = candidate_pairs(k, per, held)
+    pairs = VehiclePairs(space, bodies, pair_list, held_flags, filter_held=per > 2)
+    constants = MotionModel.of(starts, scene, dt, tyre_model).constants
 
     rest_pos = np.zeros((len(starts), 2))
     rest_heading = np.zeros(len(starts))
@@ -101,7 +116,8 @@ def simulate_many(
     max_steps = math.ceil(settings.time_limit_s / dt - 1e-9)
 
     order = space_order(space, [body for body, _ in bodies])
-    stepper = Stepper(pairs, constants, dt, order, order // 2, k)
+    stepper = Stepper(pairs, constants, dt, order, order // per, k)
+    read = stepper.read_columns
     step, resume = 0, False
     while True:
         # until a candidate rests, or the limit
@@ -114,9 +130,9 @@ def simulate_many(
             done = moving >= 0
         else:
             done = moving == 0
-        # both vehicles of these candidates rest: record, remove
+        # all vehicles of these candidates rest: record, remove
         finished = np.flatnonzero(done[cand])
-        state = raw[finished][:, BATCH_READ]
+        state = raw[finished][:, read]
         rest_pos[order[finished]] = state[:, 0:2] - offsets[cand[finished]]
         rest_heading[order[finished]] = state[:, 2]
         end_time[done] = step * dt
@@ -127,8 +143,8 @@ def simulate_many(
 
     return [
         BatchRest(
-            rest_position_m=rest_pos[2 * c : 2 * c + 2].copy(),
-            rest_heading_rad=rest_heading[2 * c : 2 * c + 2].copy(),
+            rest_position_m=rest_pos[per * c : per * c + per].copy(),
+            rest_heading_rad=rest_heading[per * c : per * c + per].copy(),
             end_time_s=float(end_time[c]),
             time_limit_reached=bool(limit_hit[c]),
         )

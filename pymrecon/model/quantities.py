@@ -1,0 +1,155 @@
+"""The quantities a reconstruction may search: one declaration.
+
+Each quantity says who has it (the case, each vehicle of the primary impact, each other
+vehicle), its unit and physical range, whether a reconstruction needs bounds for it, what
+it is when not searched, how it is written in a scenario file's [search.bounds], and how
+it wraps. Everything else derives from this table: the physical limits checked on every
+value and bound (pymrecon.model.scenario), the gene names and the gene space of a scenario
+(pymrecon.inference.genes), the [search.bounds] tables a scenario file may hold
+(pymrecon.io.scenario_file), and the units of every export. tests/test_parameters.py holds
+them to it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+#: Physical limits (SI but for km/h and degrees, the units people read and write).
+PLACE_MAX_M = 1.0e5  #: |x|, |y| of places and positions (100 km)
+SPEED_MAX_KMH = 500.0  #: no road vehicle is faster
+ANGLE_MAX_DEG = 3600.0  #: headings and angles: ten turns either way (wrap larger ones)
+SIDESLIP_MAX_DEG = 180.0
+YAW_RATE_MAX_DEGPS = 720.0  #: two turns a second
+#: |lambda| of search bounds: impulses within 84 deg of the normal (a value: see ImpactModel)
+IMPULSE_RATIO_MAX = 10.0
+STIFFNESS_A_MAX_NPM = 1.0e6  #: CRASH3 A (cars: 2e4 to 8e4 N/m)
+STIFFNESS_B_MAX_NPM2 = 1.0e8  #: CRASH3 B (cars: 2e5 to 3e6 N/m^2)
+
+#: Who has a quantity: the case ("collision_x_m"), each of the two vehicles of the primary
+#: impact ("A.speed_kmh"), each other vehicle ("van.x_m").
+Role = Literal["case", "pair", "other"]
+#: When a quantity is not searched: 0, or the [impact] value, or the [crush] value.
+Default = Literal["zero", "impact", "crush"]
+#: How a value wraps: not at all, by a full turn (checked against its bounds as given), or
+#: round the vehicle's outline (collided parts: see pymrecon.core.outline).
+Wrap = Literal["none", "turn", "outline"]
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """One searchable quantity (see the module docstring)."""
+
+    name: str  #: the gene quantity: the gene of a vehicle is "NAME.<name>"
+    unit: str
+    low: float  #: physical range
+    high: float
+    what: str  #: in messages: "{what} is within [low, high]"
+    roles: tuple[Role, ...]
+    required: tuple[Role, ...] = ()  #: roles for which a reconstruction needs its bounds
+    default: Default = "zero"
+    toml: str = ""  #: its key in [search.bounds] (default: ``name``)
+    wrap: Wrap = "none"
+    open_low: bool = False  #: the low limit itself is excluded
+
+    @property
+    def key(self) -> str:
+        return self.toml or self.name
+
+
+QUANTITIES: tuple[Quantity, ...] = (
+    Quantity("collision_x_m", "m", -PLACE_MAX_M, PLACE_MAX_M, "a place", ("case",), ("case",)),
+    Quantity("collision_y_m", "m", -PLACE_MAX_M, PLACE_MAX_M, "a place", ("case",), ("case",)),
+    Quantity("restitution", "", 0.0, 1.0, "the restitution", ("case",), default="impact"),
+    Quantity(
+        "impulse_ratio",
+        "",
+        -IMPULSE_RATIO_MAX,
+        IMPULSE_RATIO_MAX,
+        "the impulse ratio",
+        ("case",),
+        default="impact",
+    ),
+    Quantity("x_m", "m", -PLACE_MAX_M, PLACE_MAX_M, "a place", ("other",), ("other",)),
+    Quantity("y_m", "m", -PLACE_MAX_M, PLACE_MAX_M, "a place", ("other",), ("other",)),
+    Quantity("speed_kmh", "km/h", 0.0, SPEED_MAX_KMH, "a speed", ("pair", "other"), ("pair",)),
+    Quantity(
+        "heading_deg",
+        "deg",
+        -ANGLE_MAX_DEG,
+        ANGLE_MAX_DEG,
+        "a heading",
+        ("pair", "other"),
+        ("pair", "other"),
+        wrap="turn",
+    ),
+    Quantity(
+        "part_m",
+        "m",
+        -PLACE_MAX_M,
+        PLACE_MAX_M,
+        "a collided part",
+        ("pair",),
+        ("pair",),
+        toml="collided_part",
+        wrap="outline",
+    ),
+    Quantity(
+        "sideslip_deg",
+        "deg",
+        -SIDESLIP_MAX_DEG,
+        SIDESLIP_MAX_DEG,
+        "a side-slip angle",
+        ("pair", "other"),
+    ),
+    Quantity(
+        "yaw_rate_degps",
+        "deg/s",
+        -YAW_RATE_MAX_DEGPS,
+        YAW_RATE_MAX_DEGPS,
+        "a yaw rate",
+        ("pair", "other"),
+    ),
+    Quantity(
+        "stiffness_a_npm",
+        "N/m",
+        0.0,
+        STIFFNESS_A_MAX_NPM,
+        "the CRASH3 stiffness A",
+        ("pair",),
+        default="crush",
+    ),
+    Quantity(
+        "stiffness_b_npm2",
+        "N/m^2",
+        0.0,
+        STIFFNESS_B_MAX_NPM2,
+        "the CRASH3 stiffness B",
+        ("pair",),
+        default="crush",
+        open_low=True,
+    ),
+)
+
+BY_NAME: dict[str, Quantity] = {q.name: q for q in QUANTITIES}
+
+
+def quantity_of(gene: str) -> Quantity:
+    """The quantity of a gene name ("A.speed_kmh" -> speed_kmh)."""
+    return BY_NAME[gene.rpartition(".")[2]]
+
+
+def names_for(role: Role) -> tuple[str, ...]:
+    """The quantities of a role, in the order of the declaration."""
+    return tuple(q.name for q in QUANTITIES if role in q.roles)
+
+
+def unit_of(gene: str) -> str:
+    return quantity_of(gene).unit
+
+
+def gene_field(gene: str) -> str:
+    """A gene's name in a scenario file's [search.bounds] ("A.part_m" -> "A.collided_part")."""
+    key, _, name = gene.rpartition(".")
+    toml = BY_NAME[name].key if name in BY_NAME else name
+    return f"{key}.{toml}" if key else toml

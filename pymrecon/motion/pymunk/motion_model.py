@@ -1,0 +1,108 @@
+"""What the simulation starts from: each body's start state and its frozen motion model.
+
+The motion of N bodies is split in two. The *motion model* (:class:`MotionModel`) is
+frozen: every per-body constant of the step kernel and the rest test (the chassis fields
+of pymrecon.core.kernel and the fields of the tyre model), one record a body, built once
+from the vehicles, the scene and the step, and never written. The *state* is what Pymunk
+integrates and the kernel reads each step, x, y, angle, vx, vy, omega a body; it starts
+as the :class:`BodyStart` of each body.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pymrecon.core import kernel, tyres
+from pymrecon.core.tyre_models import TyreModel
+from pymrecon.core.tyre_models.locked import LOCKED
+from pymrecon.model.scenario import Scene
+from pymrecon.model.vehicle import Vehicle
+
+Vec = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class BodyStart:
+    """A vehicle's state where its motion begins (global frame, SI): just after the impact
+    for the vehicles of the crash, its own for any other (velocity zero: parked)."""
+
+    vehicle: Vehicle
+    position_m: Vec
+    heading_rad: float
+    velocity_mps: Vec
+    yaw_rate_radps: float
+
+
+@dataclass(frozen=True)
+class MotionModel:
+    """The frozen per-body constants of N bodies: ``constants`` (N,) records of
+    :func:`pymrecon.core.kernel.constants_dtype` of ``tyre_model`` (read-only), for steps of
+    ``dt_s`` seconds. Fields by name: ``model.constants["aero"]`` (N, 3), and so on."""
+
+    tyre_model: TyreModel
+    dt_s: float
+    constants: NDArray[Any]
+
+    @classmethod
+    def of(
+        cls,
+        starts: Sequence[BodyStart],
+        scene: Scene,
+        dt: float,
+        tyre_model: TyreModel = LOCKED,
+    ) -> MotionModel:
+        """The motion model of these bodies on this road with steps of ``dt`` s."""
+        distinct: dict[int, int] = {}  # a population repeats the same few vehicles
+        for s in starts:
+            distinct.setdefault(id(s.vehicle), len(distinct))
+        vehicles = list({id(s.vehicle): s.vehicle for s in starts}.values())
+        index = np.array([distinct[id(s.vehicle)] for s in starts], dtype=np.intp)
+        k = np.empty(len(starts), dtype=kernel.constants_dtype(tyre_model))
+        per_vehicle = tyre_model.constants(vehicles, scene.mu, scene.g_mps2, dt)
+        per_vehicle["box"] = np.array(
+            [
+                (
+                    0.5 * (v.cm_to_front_m - v.cm_to_rear_m),
+                    0.0,
+                    0.5 * (v.cm_to_front_m + v.cm_to_rear_m),
+                    v.half_width_m,
+                )
+                for v in vehicles
+            ]
+        )
+        for name, values in per_vehicle.items():
+            k[name] = values[index]
+        k["aero"] = np.array([aero_of(s, scene) for s in starts]).reshape(-1, 3)
+        missing = set(k.dtype.names or ()) - set(per_vehicle) - {"aero"}
+        if missing:
+            raise ValueError(f"tyre model {tyre_model.name!r} gives no {sorted(missing)}")
+        k.flags.writeable = False
+        return cls(tyre_model, dt, k)
+
+    def __len__(self) -> int:
+        return len(self.constants)
+
+
+def aero_of(start: BodyStart, scene: Scene) -> tuple[float, float, float]:
+    """The paper's linear aero damping about the body-frame speeds at the start."""
+    v = start.vehicle
+    c, s = math.cos(start.heading_rad), math.sin(start.heading_rad)
+    u0 = c * start.velocity_mps[0] + s * start.velocity_mps[1]
+    v0 = -s * start.velocity_mps[0] + c * start.velocity_mps[1]
+    return tyres.aero_coefficients(
+        scene.air_density_kgpm3,
+        v.drag_cx,
+        v.drag_cy,
+        v.yaw_moment_cmz,
+        v.frontal_area_m2,
+        v.wheelbase_m,
+        u0,
+        v0,
+        start.yaw_rate_radps,
+    )

@@ -1,0 +1,291 @@
+"""The vehicles of a space as Pymunk bodies and shapes, and the pairs of them that may touch.
+
+Every pair of bodies of the same candidate may touch. A *held* pair is a crash pair: at the
+instant of impact its anchored outlines overlap (the overlap stands for the crush) and the
+analytic impulse is the crash, so Pymunk must not resolve that contact again; the step
+kernel (pymrecon.core.kernel.step) releases the pair once the outlines are more than
+RELEASE_GAP_M apart. Any other contact is Pymunk's: a body's shape is in the collision
+detection while any of its released pairs is *near* (the kernel's gap test, which never
+exceeds the true distance), so Pymunk sees every contact it would see with the shapes
+always present, and pays for none of the others. With a third body near, both shapes of
+a held pair can be present: a shape filter group shared by the two (cleared at release)
+keeps Pymunk from colliding them.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cache
+
+import numpy as np
+import pymunk
+from numpy.typing import NDArray
+
+from pymrecon.core import kernel
+from pymrecon.model.vehicle import Vehicle
+from pymrecon.motion.pymunk.motion_model import BodyStart
+
+#: Allowed penetration of Pymunk contacts, m (Pymunk's default 0.1 would be 10 cm).
+COLLISION_SLOP_M = 1e-4
+#: Gap (m) between the outlines of a crash pair at which its contact goes to Pymunk.
+RELEASE_GAP_M = 1e-6
+#: A pair's shapes join Pymunk's collision detection below this gap between the outlines
+#: (m, plus MAX_APPROACH_MPS x dt) and leave it above twice that.
+NEAR_GAP_M = 0.25
+#: Closing speed of two outlines that the near gap covers within one step, m/s.
+MAX_APPROACH_MPS = 150.0
+VEHICLE_COLLISION_TYPE = 1
+
+
+def gaps_m(dt: float) -> NDArray[np.float64]:
+    """The kernel's ``gaps_m``: release, near and far gaps (m) for steps of ``dt`` s."""
+    near = NEAR_GAP_M + MAX_APPROACH_MPS * dt
+    return np.array([RELEASE_GAP_M, near, 2.0 * near])
+
+
+def candidate_pairs(
+    candidates: int, bodies_each: int, held: Sequence[tuple[int, int]]
+) -> tuple[list[tuple[int, int]], list[bool]]:
+    """Every pair (i, j), i < j, of the bodies of each candidate (candidate c has bodies
+    c * bodies_each to c * bodies_each + bodies_each - 1), candidate by candidate, and
+    whether each is held (``held``: pairs of indices within a candidate)."""
+    local = list(itertools.combinations(range(bodies_each), 2))
+    held_local = {(min(a, b), max(a, b)) for a, b in held}
+    unknown = held_local - set(local)
+    if unknown:
+        raise ValueError(f"held pairs {sorted(unknown)} are not pairs of {bodies_each} bodies")
+    pairs, flags = [], []
+    for c in range(candidates):
+        base = c * bodies_each
+        for a, b in local:
+            pairs.append((base + a, base + b))
+            flags.append((a, b) in held_local)
+    return pairs, flags
+
+
+@dataclass(frozen=True)
+class SecondaryImpact:
+    """A contact that Pymunk's solver resolved (not the crash contact, which is held).
+
+    ``impulse_ns`` is the magnitude of the sum, over the contact's steps, of the impulse
+    Pymunk's solver applied to the first body (normal and friction; equal and opposite on
+    the other): the momentum the contact moved between them. Pymunk's correction of an
+    overlap moves bodies apart without an impulse and is not in it."""
+
+    time_s: float  #: the step at which the contact began, s
+    bodies: tuple[int, int]  #: the two bodies (indices into the simulation's starts), i < j
+    impulse_ns: float  #: magnitude of the total contact impulse over the contact, N s
+    end_time_s: float = math.nan  #: the step at which it ended (nan: not before the end), s
+
+
+class VehiclePairs:
+    """The bodies of a space, the pairs of them that may touch and their shapes in Pymunk.
+
+    ``pairs`` (body indices) are the pairs that may touch and ``held`` which of them are
+    held. :attr:`links` (B, K, 2) gives each body's partners and the index of the pair it
+    forms with each (-1: none), and :attr:`flags` (P, 2) the pairs' held and near flags
+    (also as the views :attr:`held` and :attr:`near`): the step kernel's arguments. With
+    ``filter_held``, the two shapes of a held pair share a shape filter group until the
+    pair is released (held pairs must then be disjoint). With ``report``, every contact is
+    recorded as a :class:`SecondaryImpact` (:attr:`impacts`), its impulse summed after each
+    solve; else only the time each contact begins (:attr:`secondary_times`, recorded
+    either way).
+    """
+
+    def __init__(
+        self,
+        space: pymunk.Space,
+        bodies: Sequence[tuple[pymunk.Body, pymunk.Shape]],
+        pairs: Sequence[tuple[int, int]],
+        held: Sequence[bool] | bool,
+        *,
+        filter_held: bool = False,
+        report: bool = False,
+    ) -> None:
+        self.space = space
+        self.bodies = list(bodies)
+        n = len(self.bodies)
+        self.pair_bodies = np.array(pairs, dtype=np.intp).reshape(-1, 2)
+        npairs = len(self.pair_bodies)
+        self.flags = np.zeros((npairs, 2), dtype=bool)  #: (held, near) of each pair
+        self.held = self.flags[:, kernel.HELD]  #: crash contact still ignored
+        self.near = self.flags[:, kernel.NEAR]  #: the pair's shapes in collision detection
+        self.held[:] = held
+        degree = np.bincount(self.pair_bodies.ravel(), minlength=n) if npairs else np.zeros(n)
+        slots = max(1, int(degree.max(initial=0)))
+        self.links = np.full((n, slots, 2), -1, dtype=np.intp)  #: (other body, pair)
+        used = np.zeros(n, dtype=np.intp)
+        for p, (a, b) in enumerate(self.pair_bodies.tolist()):
+            for x, y in ((a, b), (b, a)):
+                self.links[x, used[x]] = (y, p)
+                used[x] += 1
+        # Python's own bookkeeping, in lists (cheaper than numpy scalars one by one)
+        self._pair_list: list[tuple[int, int]] = [(a, b) for a, b in self.pair_bodies.tolist()]
+        self._pairs_of: list[list[int]] = [[] for _ in range(n)]  #: the pairs of each body
+        for p, (a, b) in enumerate(self._pair_list):
+            self._pairs_of[a].append(p)
+            self._pairs_of[b].append(p)
+        self._counted = [False] * npairs  #: near pairs counted in _near_pairs
+        self._near_pairs = [0] * n  #: near released pairs of each body
+        self.present = [False] * n  #: shape in the space
+        self._grouped = [False] * npairs  #: held pair with a filter group
+        if filter_held:
+            self._group_held()
+        self.secondary_times: list[float] = []
+        self.impacts: list[SecondaryImpact] = []
+        self._open: dict[tuple[int, int], tuple[float, float, float]] = {}
+        self._index = {shape: i for i, (_, shape) in enumerate(self.bodies)}
+        self.clock = np.zeros(1)  #: the time of the step being taken, s
+        if report:
+            space.on_collision(
+                VEHICLE_COLLISION_TYPE,
+                VEHICLE_COLLISION_TYPE,
+                begin=self._begin_report,
+                post_solve=self._post_solve,
+                separate=self._separate,
+            )
+        else:
+            space.on_collision(VEHICLE_COLLISION_TYPE, VEHICLE_COLLISION_TYPE, begin=self._begin)
+
+    def _group_held(self) -> None:
+        held = self.pair_bodies[self.held]
+        if len(np.unique(held)) != held.size:
+            raise ValueError("held pairs must not share a body (a shape has one filter group)")
+        for p in np.flatnonzero(self.held).tolist():
+            for b in self._pair_list[p]:
+                shape = self.bodies[b][1]
+                shape.filter = shape.filter._replace(group=p + 1)
+            self._grouped[p] = True
+
+    # contact callbacks (they record, and change nothing of the physics)
+    def _begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        self.secondary_times.append(float(self.clock[0]))
+
+    def _key(self, arbiter: pymunk.Arbiter) -> tuple[tuple[int, int], float]:
+        """The bodies (i < j) of a contact, and the sign that turns an impulse on the
+        arbiter's first shape's body into one on body i."""
+        a, b = (self._index[s] for s in arbiter.shapes)
+        return ((a, b), 1.0) if a < b else ((b, a), -1.0)
+
+    def _begin_report(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        self._begin(arbiter, space, data)
+        key, _ = self._key(arbiter)
+        self._close(key)  # a contact that begins again without separating is a new one
+        self._open[key] = (float(self.clock[0]), 0.0, 0.0)
+
+    def _post_solve(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        key, sign = self._key(arbiter)
+        if key in self._open:
+            start, jx, jy = self._open[key]
+            impulse = arbiter.total_impulse
+            self._open[key] = (start, jx + sign * impulse.x, jy + sign * impulse.y)
+
+    def _separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        self._close(self._key(arbiter)[0], float(self.clock[0]))
+
+    def _close(self, key: tuple[int, int], end: float = math.nan) -> None:
+        if key in self._open:
+            start, jx, jy = self._open.pop(key)
+            self.impacts.append(SecondaryImpact(start, key, math.hypot(jx, jy), end))
+
+    def finish(self) -> tuple[SecondaryImpact, ...]:
+        """Every recorded contact by its start (those still open end at nan)."""
+        for key in list(self._open):
+            self._close(key)
+        return tuple(sorted(self.impacts, key=lambda c: (c.time_s, c.bodies)))
+
+    # what the kernel's events change
+    def update(self, pairs: Sequence[int], row_of: NDArray[np.intp]) -> None:
+        """Pairs whose held or near flags the kernel changed, in the order it visited them:
+        a released pair loses its filter group; each pair's shapes join or leave the space,
+        the body of the lower row first."""
+        for p in pairs:
+            a, b = self._pair_list[p]
+            if row_of[a] > row_of[b]:
+                a, b = b, a
+            if self._grouped[p] and not self.held[p]:
+                for body in (a, b):
+                    shape = self.bodies[body][1]
+                    shape.filter = shape.filter._replace(group=0)
+                self._grouped[p] = False
+            near = bool(self.near[p])
+            if near != self._counted[p]:
+                self._counted[p] = near
+                for body in (a, b):
+                    self._near_pairs[body] += 1 if near else -1
+                    self._show(body)
+
+    def _show(self, body: int) -> None:
+        """The body's shape in the space exactly while it has a near pair."""
+        wanted = self._near_pairs[body] > 0
+        if wanted != self.present[body]:
+            shape = self.bodies[body][1]
+            self.space.add(shape) if wanted else self.space.remove(shape)
+            self.present[body] = wanted
+
+    def stop(self, bodies: Sequence[int]) -> None:
+        """Hold these bodies still (they came to rest)."""
+        for i in bodies:
+            body = self.bodies[i][0]
+            body.velocity = (0.0, 0.0)
+            body.angular_velocity = 0.0
+
+    def remove(self, bodies: Sequence[int]) -> None:
+        """Take these bodies, and their shapes if present, out of the space (in this
+        order); their pairs are gone, and a partner left with no near pair loses its shape."""
+        for i in bodies:
+            body, shape = self.bodies[i]
+            self.space.remove(body, shape) if self.present[i] else self.space.remove(body)
+            self.present[i] = False
+        gone = set(bodies)
+        for i in bodies:
+            for p in self._pairs_of[i]:
+                if self._counted[p]:
+                    self._counted[p] = False
+                    for other in self._pair_list[p]:
+                        self._near_pairs[other] -= 1
+                        if other not in gone:
+                            self._show(other)
+
+
+def new_space() -> pymunk.Space:
+    """A space for vehicles in plan view: no gravity, a contact slop of 0.1 mm."""
+    space = pymunk.Space()
+    space.collision_slop = COLLISION_SLOP_M
+    space.gravity = (0.0, 0.0)
+    return space
+
+
+def add_vehicle(
+    space: pymunk.Space,
+    start: BodyStart,
+    offset: tuple[float, float],
+    restitution: float,
+    friction: float,
+) -> tuple[pymunk.Body, pymunk.Shape]:
+    """A vehicle's polygon body (explicit mass and moment, a massless shape) at its start
+    state, placed ``offset`` metres away. The body joins the space; its shape is added
+    when it may touch another (:class:`VehiclePairs`)."""
+    vehicle = start.vehicle
+    body = pymunk.Body(vehicle.mass_kg, vehicle.yaw_inertia_kgm2)
+    body.position = (
+        float(start.position_m[0] + offset[0]),
+        float(start.position_m[1] + offset[1]),
+    )
+    body.angle = float(start.heading_rad)
+    body.velocity = (float(start.velocity_mps[0]), float(start.velocity_mps[1]))
+    body.angular_velocity = float(start.yaw_rate_radps)
+    shape = pymunk.Poly(body, _outline(vehicle))
+    shape.elasticity = float(restitution)
+    shape.friction = float(friction)
+    shape.collision_type = VEHICLE_COLLISION_TYPE
+    space.add(body)
+    return body, shape
+
+
+@cache
+def _outline(vehicle: Vehicle) -> list[tuple[float, float]]:
+    return [(x, y) for x, y in vehicle.outline_local().tolist()]
