@@ -27,6 +27,13 @@ from pymrecon.io import jsontext
 EXIT_INPUT = 2
 
 
+#: The warning of a crash pair whose outlines never parted after the impact.
+NEVER_PARTED = (
+    "{a} and {b} never parted after the primary impact: their crash contact was ignored to "
+    "the end, so they came to rest engaged or passed through each other (look at the figure)"
+)
+
+
 def _format_simulation(data: dict[str, Any]) -> str:
     from pymrecon.units import wrap_deg
 
@@ -135,6 +142,8 @@ def _format_simulation(data: dict[str, Any]) -> str:
                 f"Secondary impact at {hit['time_s']:.2f} s: {' and '.join(hit['vehicles'])}, "
                 f"impulse {hit['impulse_ns'] / 1000:.2f} kN s"
             )
+        for a, b in m.get("never_parted", []):
+            lines.append(f"WARNING: {NEVER_PARTED.format(a=a, b=b)}")
         if m["time_limit_reached"]:
             lines.append(
                 f"WARNING: time limit of {m['time_limit_s']:g} s reached before all "

@@ -145,16 +145,12 @@ def run_forward(
         all_starts(scenario, crash, pre),
         scenario.scene,
         settings or scenario.simulation,
-        **_held(scenario),
+        held_pairs=(scenario.pair_index,),
         contact_restitution=impact.restitution,
         contact_friction=impact.secondary_friction,
     )
     markers = rest_markers(scenario.vehicles, motion.rest_position_m, motion.rest_heading_rad)
     return ForwardResult(pre, crash, motion, markers, scenario.names)
-
-
-def _held(scenario: Scenario) -> dict[str, Any]:  # TODO(lead): pass held_pairs always
-    return {"held_pairs": (scenario.pair_index,)} if len(scenario.names) > 2 else {}
 
 
 @dataclass(frozen=True)
@@ -180,7 +176,7 @@ def run_many(
         [all_starts(scenario, crashes[i], pres[i]) for i in physical],
         scenario.scene,
         scenario.simulation,
-        **_held(scenario),
+        held_pairs=(scenario.pair_index,),
         contact_restitution=[impacts[i].restitution for i in physical],
         contact_friction=[impacts[i].secondary_friction for i in physical],
     )

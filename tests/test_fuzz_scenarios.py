@@ -155,7 +155,8 @@ def test_mutated_scenarios_are_refused_in_one_line_or_accepted_and_simulate(tmp_
             data = strict_json(out.getvalue())
             for vehicle in data["vehicles"].values():
                 assert -180 < vehicle["rest_pose"]["heading_deg"] <= 180
-                assert math.isfinite(vehicle["post_impact"]["speed_kmh"])
+                moved = vehicle.get("post_impact", vehicle["pre_impact"])  # others: no impact
+                assert math.isfinite(moved["speed_kmh"])
         else:
             tally["simulate exit 2"] += 1
             errors = [line for line in err.getvalue().splitlines() if "error" in line]

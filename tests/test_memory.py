@@ -13,10 +13,10 @@ import pymunk.batch
 import pytest
 
 import pymrecon.motion.pymunk.batched
-from pymrecon.motion.pymunk import chipmunk
 from pymrecon.forward import body_starts
 from pymrecon.inference.problem import ReconstructionProblem
 from pymrecon.io.scenario_file import load_scenario
+from pymrecon.motion.pymunk import chipmunk
 from pymrecon.motion.pymunk.batched import simulate_many
 from pymrecon.motion.pymunk.engine import Stepper, simulate_motion, space_order
 from pymrecon.physics.crash import collide

@@ -60,7 +60,7 @@ def test_every_declared_gene_reads_from_search_bounds_and_writes_back():
     assert set(scenario.search.bounds) == declared
     # each role has exactly the declared quantities
     for gene in declared:
-        key, _, name = gene.rpartition(".")
+        key = gene.rpartition(".")[0]
         role = "case" if not key else ("pair" if key in scenario.pair else "other")
         assert role in quantity_of(gene).roles, gene
     back = scenario_from_dict(tomllib.loads(scenario_to_toml(scenario)), "again.toml")
@@ -69,10 +69,9 @@ def test_every_declared_gene_reads_from_search_bounds_and_writes_back():
         assert back.search.bounds[gene].low == pytest.approx(scenario.search.bounds[gene].low)
 
 
-@pytest.mark.parametrize("q", QUANTITIES, ids=lambda q: q.name)
+# (a collided part is checked against the vehicle's faces, tests/test_validation.py)
+@pytest.mark.parametrize("q", [q for q in QUANTITIES if q.name != "part_m"], ids=lambda q: q.name)
 def test_a_bound_beyond_a_quantitys_physical_range_is_refused_with_its_range(q):
-    if q.name == "part_m":
-        pytest.skip("collided parts are checked against the vehicle's faces")
     data = three_vehicle_data()
     data.pop("evidence", None)
     key = "" if "case" in q.roles else ("A" if "pair" in q.roles else "van")
@@ -91,11 +90,11 @@ def test_required_and_optional_genes_follow_the_declaration():
     scenario = scenario_from_dict(data, "case.toml")
     required, optional = scenario_genes(scenario)
     for gene in required:
-        key, _, name = gene.rpartition(".")
+        key = gene.rpartition(".")[0]
         role = "case" if not key else ("pair" if key in scenario.pair else "other")
         assert role in quantity_of(gene).required, gene
     for gene in optional:
-        key, _, name = gene.rpartition(".")
+        key = gene.rpartition(".")[0]
         role = "case" if not key else ("pair" if key in scenario.pair else "other")
         assert role not in quantity_of(gene).required, gene
     assert set(required) | set(optional) == set(gene_names(scenario.names, scenario.pair))
@@ -103,7 +102,8 @@ def test_required_and_optional_genes_follow_the_declaration():
     bounds = scenario.search.bounds
     for gene in required:
         less = {k: v for k, v in bounds.items() if k != gene}
-        cut = dataclasses.replace(scenario, search=dataclasses.replace(scenario.search, bounds=less))
+        search = dataclasses.replace(scenario.search, bounds=less)
+        cut = dataclasses.replace(scenario, search=search)
         with pytest.raises(InputError, match=gene_field(gene).replace(".", r"\.")):
             GeneSpace.from_scenario(cut)
     space = GeneSpace.from_scenario(scenario)
@@ -122,7 +122,7 @@ def test_search_settings_are_the_fields_of_search_settings_with_their_types():
     assert {k: v.__name__ for k, v in SEARCH_SETTINGS.items()} == fields
     data = three_vehicle_data()
     data.pop("evidence", None)
-    for name, kind in SEARCH_SETTINGS.items():
+    for name in SEARCH_SETTINGS:
         good = copy.deepcopy(data)
         bad = copy.deepcopy(data)
         value = getattr(SearchSettings(), name)

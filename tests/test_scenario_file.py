@@ -15,6 +15,7 @@ import pytest
 
 from pymrecon.errors import InputError
 from pymrecon.forward import simulate
+from pymrecon.inference.genes import physical_values
 from pymrecon.io.scenario_file import (
     load_scenario,
     scenario_from_dict,
@@ -36,21 +37,20 @@ def test_bundled_scenarios_reproduce_their_own_evidence(path):
     result = simulate(scenario)
     assert result.feasible
     assert result.fitness_mm(scenario.evidence) < 0.01  # written to 1 micrometre
+    truth = physical_values(scenario.pre_impact, scenario.impact, scenario.pair)
     for name, bound in scenario.search.bounds.items():  # the truth lies inside the bounds
         key, _, gene = name.partition(".")
         if gene.startswith("stiffness"):  # not part of the pre-impact truth
             continue
-        if gene:
-            state = scenario.pre_impact.a if key == "A" else scenario.pre_impact.b
-            value = getattr(state, gene)
-            if gene == "part_m":
-                vehicle = scenario.vehicles[0 if key == "A" else 1]
-                value = (
-                    value
-                    if bound.low >= 0
-                    else (value if value <= bound.high else value - vehicle.perimeter_m)
-                )
-            assert bound.contains(value), name
+        value = truth[name]
+        if gene == "part_m":
+            vehicle = scenario.vehicle(key)
+            value = (
+                value
+                if bound.low >= 0
+                else (value if value <= bound.high else value - vehicle.perimeter_m)
+            )
+        assert bound.contains(value), name
 
 
 def base_data():

@@ -1,11 +1,11 @@
 """Why no candidate within the bounds is a physical impact, in terms of the bounds.
 
 Used when a search finds no physical candidate in its initial population (after the
-repair's redraws): rather than ranking non-physical candidates only, the run stops and names the bounds to
-change. Candidates are drawn within the bounds (a generator of its own: the search's is
-untouched) and their impacts tallied by reason; then each quantity in turn is given its
-whole physical range, the others kept within their bounds, and those that let physical
-impacts appear are named.
+repair's redraws): rather than ranking non-physical candidates only, the run stops and
+names the bounds to change. Candidates are drawn within the bounds (a generator of its
+own: the search's is untouched) and their impacts tallied by reason; then each quantity in
+turn is given its whole physical range, the others kept within their bounds, and those
+that let physical impacts appear are named.
 """
 
 from __future__ import annotations

@@ -96,6 +96,13 @@ class ReconstructionResult:
                 "the best solution's vehicles were still moving at the time limit: its rest "
                 "positions are not final, so the search did not converge"
             )
+        for i, j in motion.never_parted if motion is not None else ():
+            a, b = self.scenario.names[i], self.scenario.names[j]
+            out.append(
+                f"the best solution's {a} and {b} never parted after the primary impact: "
+                "their crash contact was ignored to the end, so they came to rest engaged or "
+                "passed through each other (look at rest_overlay.png)"
+            )
         genes = {g.name: g for g in self.space.genes}
         for name, side in self.genes_at_bounds.items():
             gene, unit = genes[name], unit_of(name)
@@ -107,6 +114,12 @@ class ReconstructionResult:
                 )
             )
         out += truth_outside_bounds(self.scenario, self.space)
+        if self.settings.placement and self.space.others:
+            out.append(
+                f"placement was asked for but does not apply: {', '.join(self.space.others)} "
+                "stand(s) outside the primary impact, so moving the collision place would move "
+                "the crash relative to them; the collision place was searched as a gene"
+            )
         return out
 
 

@@ -120,6 +120,7 @@ def forward_to_dict(
             "time_limit_reached": m.time_limit_reached,
             "steps": m.steps,
             "secondary_contact_times_s": [_r(t) for t in m.secondary_contact_times_s],
+            "never_parted": [[scenario.names[i], scenario.names[j]] for i, j in m.never_parted],
         }
         out["secondary_impacts"] = [
             {

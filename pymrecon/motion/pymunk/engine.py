@@ -101,6 +101,9 @@ class MotionResult:
     secondary_contact_times_s: tuple[float, ...]  #: start of each later vehicle contact
     #: each contact Pymunk resolved, by its start: the bodies and the impulse
     secondary_impacts: tuple[SecondaryImpact, ...] = field(default=())
+    #: Held (crash) pairs that never parted: their contact was ignored to the end, so they
+    #: either came to rest engaged or passed through each other (worth a warning).
+    never_parted: tuple[tuple[int, int], ...] = field(default=())
 
 
 def default_held_pairs(bodies: int) -> tuple[tuple[int, int], ...]:
@@ -181,4 +184,7 @@ def simulate_motion(
         ),
         secondary_contact_times_s=tuple(pairs.secondary_times),
         secondary_impacts=pairs.finish(),
+        never_parted=tuple(
+            (int(a), int(b)) for (a, b), h in zip(pairs.pair_bodies, pairs.held, strict=True) if h
+        ),
     )
