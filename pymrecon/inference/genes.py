@@ -8,13 +8,14 @@ does not search are fixed: bounds with low == high, or the defaults below.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from pymrecon.errors import InputError
-from pymrecon.model.quantities import QUANTITIES, gene_field, unit_of
+from pymrecon.model.quantities import QUANTITIES, gene_field, quantity_of, unit_of
 from pymrecon.model.scenario import (
     Bound,
     FreeState,
@@ -218,19 +219,26 @@ def truth_outside_bounds(scenario: Scenario, space: GeneSpace) -> list[str]:
 AT_BOUND_FRACTION = 1e-3
 
 
+def period_of(space: GeneSpace, name: str) -> float:
+    """After how much a gene's value comes round to the same state (its quantity's wrap,
+    pymrecon.model.quantities): a turn of a heading, the perimeter of a collided part's
+    vehicle; inf for the others."""
+    wrap = quantity_of(name).wrap
+    if wrap == "turn":
+        return 360.0
+    if wrap == "outline":
+        return space.perimeters_m[name.partition(".")[0]]
+    return math.inf
+
+
 def genes_at_bounds(space: GeneSpace, vector: NDArray[np.float64] | list[float]) -> dict[str, str]:
     """The searched genes of ``vector`` that lie on a bound ("low" or "high"), by name: the
     bounds, not the evidence, decided them. A heading or collided part whose range goes all
     the way round has no bound."""
     out = {}
     for gene, value in zip(space.genes, vector, strict=True):
-        quantity = gene.name.rpartition(".")[2]
-        if quantity == "heading_deg" and gene.width >= 360.0 - 1e-9:
+        if gene.width >= period_of(space, gene.name) - 1e-9:
             continue
-        if quantity == "part_m":
-            perimeter = space.perimeters_m[gene.name.partition(".")[0]]
-            if gene.width >= perimeter - 1e-9:
-                continue
         tolerance = AT_BOUND_FRACTION * gene.width
         if value <= gene.low + tolerance:
             out[gene.name] = "low"

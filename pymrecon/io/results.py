@@ -20,7 +20,7 @@ from pymrecon.inference.result import ReconstructionResult, Solution, scenario_w
 from pymrecon.io import jsontext
 from pymrecon.io.atomic import write_bytes_atomic, write_text_atomic
 from pymrecon.io.export import forward_to_dict
-from pymrecon.model.quantities import unit_of
+from pymrecon.model.quantities import quantity_of, unit_of
 from pymrecon.model.scenario import Scenario
 from pymrecon.units import wrap_deg
 
@@ -42,9 +42,10 @@ def _versions() -> dict[str, str]:
 
 def _difference(name: str, value: float, truth: float, perimeters: dict[str, float]) -> float:
     diff = value - truth
-    if name.endswith("heading_deg") or name.endswith("sideslip_deg"):
+    wrap = quantity_of(name).wrap  # how the quantity comes round (model.quantities)
+    if wrap == "turn":
         return wrap_deg(diff)
-    if name.endswith(".part_m"):
+    if wrap == "outline":
         p = perimeters[name.partition(".")[0]]
         return (diff + 0.5 * p) % p - 0.5 * p
     return diff

@@ -101,6 +101,7 @@ QUANTITIES: tuple[Quantity, ...] = (
         SIDESLIP_MAX_DEG,
         "a side-slip angle",
         ("pair", "other"),
+        wrap="turn",
     ),
     Quantity(
         "yaw_rate_degps",
