@@ -411,6 +411,11 @@ def test_a_third_vehicle_is_accepted_and_its_missing_tables_are_named():
             lambda d: d["vehicles"].update({"2van": dict(d["vehicles"]["B"])}),
             "vehicles.2van: '2van' is not a vehicle name",
         ),
+        (lambda d: d["vehicles"].pop("B"), "case.toml: vehicles: needs two or more vehicles"),
+        (
+            lambda d: d["impact"].update(pair=["A", "A"]),
+            "impact.pair: names one vehicle twice ('A')",
+        ),
     ],
 )
 def test_vehicle_names_genes_and_the_pair_are_checked(change, message):

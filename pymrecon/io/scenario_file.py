@@ -301,8 +301,10 @@ def _vehicle(t: _Table, key: str) -> Vehicle:
 def _vehicles(t: _Table) -> dict[str, Vehicle]:
     """[vehicles.NAME] tables, two or more, in the order written."""
     if len(t.data) < 2:
-        raise t.error(
-            "", f"needs two or more vehicles, [vehicles.A], [vehicles.B] ..., got {len(t.data)}"
+        raise InputError(
+            t.path,
+            f"needs two or more vehicles, [vehicles.A], [vehicles.B] ..., got {len(t.data)}",
+            t.source,
         )
     out = {}
     for key in t.data:
