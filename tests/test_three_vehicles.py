@@ -97,3 +97,55 @@ def test_a_search_recovers_the_pre_impact_state_from_the_three_rest_positions(sc
         # and B faster (full searches of the bundled case: A -0.6 to -2.3, B +0.5 to +2.4)
         assert abs(error[key]["speed_kmh"]) < 2.5
     assert any("placement" in w for w in result.warnings())
+
+
+def renamed(data: dict, names: dict[str, str]) -> dict:
+    """The scenario data with its vehicles renamed (every per-vehicle table and the pair)."""
+    out = dict(data)
+    for table in ("vehicles", "pre_impact", "evidence"):
+        out[table] = {names.get(k, k): v for k, v in data[table].items()}
+    search = dict(data["search"])
+    search["bounds"] = {names.get(k, k): v for k, v in data["search"]["bounds"].items()}
+    out["search"] = search
+    impact = dict(data["impact"])
+    impact["pair"] = [names.get(k, k) for k in impact["pair"]]
+    impact["contact_normal"] = names.get(impact["contact_normal"], impact["contact_normal"])
+    out["impact"] = impact
+    return out
+
+
+def test_names_and_the_order_of_the_pair_do_not_change_the_physics():
+    """The contact plane is the named vehicle's face whatever the vehicles are called and
+    whichever of the pair is written first (the face of B, the struck rear, here)."""
+    import tomllib
+
+    from pymrecon.io.scenario_file import scenario_from_dict
+
+    data = tomllib.loads(CASE.read_text())
+    base = simulate(load_scenario(CASE))
+    cars = renamed(data, {"A": "car", "B": "truck"})
+    assert cars["impact"]["contact_normal"] == "truck"
+    for variant in (cars, {**cars, "impact": {**cars["impact"], "pair": ["truck", "car"]}}):
+        scenario = scenario_from_dict(variant, "case.toml")
+        result = simulate(scenario)
+        # the same rest positions, vehicle by vehicle, as the case with A and B
+        order = [{"car": "A", "truck": "B"}.get(n, n) for n in scenario.names]
+        assert order == ["A", "B", "van"]
+        assert np.allclose(result.markers_rest_m, base.markers_rest_m, atol=1e-9)
+        assert result.fitness_mm(scenario.evidence) < 0.01
+    # "B" names the second of the pair only where no vehicle is called so
+    from pymrecon import ImpactModel, Scenario
+    from pymrecon.errors import InputError
+
+    case = load_scenario(CASE)
+    vehicles = dict(zip(case.names, case.vehicles, strict=True))
+    with pytest.raises(
+        InputError, match=r"impact\.contact_normal: must be \"A\" or \"van\" .* got 'B'"
+    ):
+        Scenario(vehicles=vehicles, impact=ImpactModel(pair=("A", "van"), contact_normal="B"))
+    with pytest.raises(InputError, match=r"must be \"van\" or \"A\" .* got 'B'"):
+        Scenario(vehicles=vehicles, impact=ImpactModel(pair=("van", "A")))  # the default "B"
+    named = Scenario(vehicles=vehicles, impact=ImpactModel(pair=("van", "A"), contact_normal="A"))
+    assert named.impact.normal_vehicle() == 1  # A, the second of the pair
+    cars = {"car": case.vehicles[0], "truck": case.vehicles[1]}
+    assert Scenario(vehicles=cars).impact.contact_normal == "truck"  # "B": the second

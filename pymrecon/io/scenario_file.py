@@ -25,6 +25,7 @@ from pymrecon.model.scenario import (
     ANGLE_MAX_DEG,
     FREE_GENES,
     GLOBAL_GENES,
+    MAX_VEHICLES,
     SEARCH_SETTINGS,
     VEHICLE_GENES,
     Bound,
@@ -305,6 +306,10 @@ def _vehicles(t: _Table) -> dict[str, Vehicle]:
             t.path,
             f"needs two or more vehicles, [vehicles.A], [vehicles.B] ..., got {len(t.data)}",
             t.source,
+        )
+    if len(t.data) > MAX_VEHICLES:
+        raise InputError(
+            t.path, f"gives {len(t.data)} vehicles: at most {MAX_VEHICLES} are supported", t.source
         )
     out = {}
     for key in t.data:

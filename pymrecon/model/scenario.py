@@ -186,7 +186,9 @@ class ImpactModel:
             check_name("contact_normal", self.contact_normal)  # the Scenario checks the pair
         elif isinstance(self.contact_normal, str):
             names = self.pair
-            if self.contact_normal not in names:
+            # "A" and "B" also name the first and second of the pair (the Scenario resolves
+            # them to names, and refuses a vehicle outside the pair that is called so)
+            if self.contact_normal not in (*names, "A", "B"):
                 raise InputError(
                     "contact_normal",
                     f'must be "{names[0]}", "{names[1]}" (a vehicle of the primary impact) or '
@@ -194,6 +196,17 @@ class ImpactModel:
                 )
         else:
             check_range("contact_normal", self.contact_normal, -ANGLE_MAX_DEG, ANGLE_MAX_DEG, "deg")
+
+    def normal_vehicle(self) -> int | None:
+        """Which vehicle of the pair (0: the first, 1: the second) gives the contact plane
+        by its face, or None for a global angle. A name of the pair counts first; "A" and
+        "B" otherwise name the first and the second."""
+        normal = self.contact_normal
+        if not isinstance(normal, str):
+            return None
+        if self.pair is not None and normal in self.pair:
+            return self.pair.index(normal)
+        return ("A", "B").index(normal)
 
 
 @dataclass(frozen=True)
@@ -577,6 +590,8 @@ class Scenario:
 
     def _vehicles(self) -> tuple[Vehicle, ...]:
         value = self.vehicles
+        if not isinstance(self.names, (tuple, list)):
+            raise InputError("names", f"must be a tuple of vehicle names, got {self.names!r}")
         names = tuple(self.names) if self.names else None
         if isinstance(value, Mapping):
             if names is not None and names != tuple(value):
@@ -603,23 +618,27 @@ class Scenario:
         return self.vehicles
 
     def _pair_names(self) -> None:
-        pair = self.impact.pair
-        if pair is None:
-            pair = self.names[:2]
-            normal = self.impact.contact_normal
-            if isinstance(normal, str) and normal not in pair and normal in ("A", "B"):
-                # "A"/"B" name the first/second of the pair, whatever the vehicles' names
-                normal = pair[("A", "B").index(normal)]
-            try:
-                _set(self, "impact", replace(self.impact, pair=pair, contact_normal=normal))
-            except InputError as exc:
-                raise exc.within("impact") from None
-            return
+        """The pair (default: the first two vehicles) and the contact normal as the name of
+        a vehicle of the pair ("A"/"B", when no vehicle of the pair is called so, name its
+        first/second), or an angle."""
+        pair = self.impact.pair or self.names[:2]
         for name in pair:
             if name not in self.names:
                 raise InputError(
                     "impact.pair", f"{name!r} is not a vehicle (vehicles: {', '.join(self.names)})"
                 )
+        normal = self.impact.contact_normal
+        if isinstance(normal, str) and normal not in pair:
+            if normal in self.names or normal not in ("A", "B"):
+                raise InputError(
+                    "impact.contact_normal",
+                    f'must be "{pair[0]}" or "{pair[1]}" (the contact plane is the face of a '
+                    "vehicle of the primary impact at its collided part) or a global angle in "
+                    f"degrees, got {normal!r}",
+                )
+            normal = pair[("A", "B").index(normal)]
+        if pair != self.impact.pair or normal != self.impact.contact_normal:
+            _set(self, "impact", replace(self.impact, pair=pair, contact_normal=normal))
 
     def _per_vehicle(
         self, name: str, value: object, kind: type, keys: tuple[str, ...]

@@ -112,9 +112,10 @@ def collide_many(
 
     normal = np.empty((k, 2))
     for i, impact in enumerate(impacts):
-        if impact.contact_normal == "A":
+        face = impact.normal_vehicle()  # the first vehicle's face points into the second
+        if face == 0:
             normal[i] = normals[0][i]
-        elif impact.contact_normal == "B":
+        elif face == 1:
             normal[i] = -normals[1][i]
         else:
             angle = deg_to_rad(float(impact.contact_normal))
