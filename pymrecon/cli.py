@@ -27,14 +27,8 @@ from pymrecon.io import jsontext
 EXIT_INPUT = 2
 
 
-#: The warning of a crash pair whose outlines never parted after the impact.
-NEVER_PARTED = (
-    "{a} and {b} never parted after the primary impact: their crash contact was ignored to "
-    "the end, so they came to rest engaged or passed through each other (look at the figure)"
-)
-
-
 def _format_simulation(data: dict[str, Any]) -> str:
+    from pymrecon.forward import never_parted_warning
     from pymrecon.units import wrap_deg
 
     def deg(angle: float, decimals: int = 1) -> str:  # printed within (-180, 180]
@@ -143,7 +137,7 @@ def _format_simulation(data: dict[str, Any]) -> str:
                 f"impulse {hit['impulse_ns'] / 1000:.2f} kN s"
             )
         for a, b in m.get("never_parted", []):
-            lines.append(f"WARNING: {NEVER_PARTED.format(a=a, b=b)}")
+            lines.append(f"WARNING: {never_parted_warning(a, b)} (look at the figure)")
         if m["time_limit_reached"]:
             lines.append(
                 f"WARNING: time limit of {m['time_limit_s']:g} s reached before all "

@@ -72,6 +72,15 @@ class ForwardResult:
         )
 
 
+def never_parted_warning(a: str, b: str) -> str:
+    """The warning of a crash pair whose outlines never parted after the impact
+    (MotionResult.never_parted)."""
+    return (
+        f"{a} and {b} never parted after the primary impact: their crash contact was ignored "
+        "to the end, so they came to rest engaged or passed through each other"
+    )
+
+
 def rest_markers(vehicles: Sequence[Vehicle], positions: Vec, headings: Vec) -> Vec:
     """Global positions of the vehicles' marker points (..., N vehicles, 2 markers, 2)
     from CM ``positions`` (..., N, 2) and ``headings`` (..., N)."""

@@ -149,3 +149,29 @@ def test_names_and_the_order_of_the_pair_do_not_change_the_physics():
     assert named.impact.normal_vehicle() == 1  # A, the second of the pair
     cars = {"car": case.vehicles[0], "truck": case.vehicles[1]}
     assert Scenario(vehicles=cars).impact.contact_normal == "truck"  # "B": the second
+
+
+def test_a_crash_pair_that_never_parts_is_warned_about(scenario):
+    """A spinning into B keeps their outlines overlapping: the held crash contact is never
+    released, so A turns through B (1.6 m deep at rest). Said, never silent."""
+    from pymrecon import VehicleState
+    from pymrecon.cli import _format_simulation
+    from pymrecon.io.export import forward_to_dict
+
+    a, b = scenario.pair_vehicles
+    pre = dataclasses.replace(
+        scenario.pre_impact,
+        a=VehicleState(62.0, 10.0, a.part_from_face("front", 0.35)),
+        b=VehicleState(8.0, 0.0, b.part_from_face("rear", -0.20)),
+    )
+    spun = dataclasses.replace(
+        scenario,
+        pre_impact=pre,
+        impact=dataclasses.replace(scenario.impact, restitution=0.15),
+        evidence=None,
+    )
+    result = simulate(spun)
+    assert result.motion.never_parted == (scenario.pair_index,)
+    assert simulate(scenario).motion.never_parted == ()  # the bundled case parts
+    text = _format_simulation(forward_to_dict(spun, result))
+    assert "WARNING: A and B never parted after the primary impact" in text

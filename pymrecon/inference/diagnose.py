@@ -16,7 +16,8 @@ from dataclasses import replace
 import numpy as np
 
 from pymrecon.core.impact import IMPACT_STATUS_TEXT, ImpactStatus
-from pymrecon.inference.genes import Gene, GeneSpace, _toml_name
+from pymrecon.inference.genes import Gene, GeneSpace
+from pymrecon.model.quantities import gene_field
 from pymrecon.model.scenario import Scenario
 from pymrecon.physics.crash import collide_many
 
@@ -76,9 +77,9 @@ def explain_no_physical_impact(scenario: Scenario, space: GeneSpace, seed: int =
         wide = _widened(space, name, low, high)
         if any(s == ImpactStatus.OK for s in _statuses(scenario, wide, _draw(wide, rng, 500))):
             if name in space.names:
-                helps.append(f"search.bounds.{_toml_name(name)}")
+                helps.append(f"search.bounds.{gene_field(name)}")
             else:
-                helps.append(f"{_toml_name(name)} (fixed at {space.fixed[name]:g})")
+                helps.append(f"{gene_field(name)} (fixed at {space.fixed[name]:g})")
     text = (
         f"{physical} of {SAMPLES} impacts drawn within the bounds are physical ({reasons})"
         if physical

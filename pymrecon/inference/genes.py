@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 from pymrecon.errors import InputError
 from pymrecon.model.quantities import QUANTITIES, gene_field, quantity_of, unit_of
 from pymrecon.model.scenario import (
+    STIFFNESS_GENES,
     Bound,
     FreeState,
     ImpactModel,
@@ -25,13 +26,6 @@ from pymrecon.model.scenario import (
     VehicleState,
 )
 
-#: Genes of a two-vehicle reconstruction (A and B) that need bounds (a fixed value is [v, v]).
-REQUIRED_GENES = (
-    "collision_x_m",
-    "collision_y_m",
-    *(f"{k}.{g}" for k in ("A", "B") for g in ("speed_kmh", "heading_deg", "part_m")),
-)
-STIFFNESS_GENES = ("stiffness_a_npm", "stiffness_b_npm2")
 #: Genes of the primary pair that are optional, in their place in a gene vector.
 _PAIR_MOTION = ("sideslip_deg", "yaw_rate_degps")
 
@@ -94,7 +88,7 @@ class GeneSpace:
         for name in required:
             if name not in bounds:
                 raise InputError(
-                    f"search.bounds.{_toml_name(name)}",
+                    f"search.bounds.{gene_field(name)}",
                     "is required for a reconstruction (give [low, high], or [v, v] to fix it)",
                     where,
                 )
@@ -208,7 +202,7 @@ def truth_outside_bounds(scenario: Scenario, space: GeneSpace) -> list[str]:
     truth = space.encode(scenario.pre_impact, scenario.impact, unknown)
     where = f"{scenario.source}: " if scenario.source else ""
     return [
-        f"{where}search.bounds.{_toml_name(g.name)}: the known pre-impact value {v:g} "
+        f"{where}search.bounds.{gene_field(g.name)}: the known pre-impact value {v:g} "
         f"{unit_of(g.name)} lies outside [{g.low:g}, {g.high:g}]".replace("  lies", " lies")
         for g, v in zip(space.genes, truth, strict=True)
         if g.name not in unknown and not g.low - 1e-9 <= v <= g.high + 1e-9
@@ -270,6 +264,3 @@ def physical_values(
 
 def _outside(value: float, gene: Gene) -> float:
     return max(gene.low - value, value - gene.high, 0.0)
-
-
-_toml_name = gene_field  # the name in a scenario file's [search.bounds]

@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any
 
-from pymrecon.forward import ForwardResult
+from pymrecon.forward import ForwardResult, never_parted_warning
 from pymrecon.inference.evaluation import Evaluation
 from pymrecon.inference.genes import GeneSpace, genes_at_bounds, truth_outside_bounds
 from pymrecon.model.quantities import unit_of
@@ -98,11 +98,7 @@ class ReconstructionResult:
             )
         for i, j in motion.never_parted if motion is not None else ():
             a, b = self.scenario.names[i], self.scenario.names[j]
-            out.append(
-                f"the best solution's {a} and {b} never parted after the primary impact: "
-                "their crash contact was ignored to the end, so they came to rest engaged or "
-                "passed through each other (look at rest_overlay.png)"
-            )
+            out.append(f"the best solution's {never_parted_warning(a, b)} (see rest_overlay.png)")
         genes = {g.name: g for g in self.space.genes}
         for name, side in self.genes_at_bounds.items():
             gene, unit = genes[name], unit_of(name)

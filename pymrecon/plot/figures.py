@@ -445,34 +445,27 @@ def _rest_overlay_figure(
     ):
         colour = colours[i]
         label = vehicle_label(key, vehicle)
-        if key in scenario.pair:
-            start = _add_vehicle(
-                ax,
-                body_polygon(vehicle, at, heading_at),
-                None,
-                face="none",
-                edge=colour.line,
-                alpha=0.9,
-                ls="--",
-                label=f"{label} at impact",
-                gid=f"at_impact_{key}",
-                zorder=3,
-            )
+        if key in scenario.pair:  # dashed at the impact; another vehicle hatched where it was
+            style = {"ls": "--", "label": f"{label} at impact", "gid": f"at_impact_{key}"}
         else:
             standing = forward.pre_impact.others[key].speed_kmh == 0
-            start = _add_vehicle(
-                ax,
-                body_polygon(vehicle, at, heading_at),
-                None,
-                face="none",
-                edge=colour.line,
-                alpha=0.9,
-                ls=":",
-                hatch="///",
-                label=f"{label} {'standing' if standing else 'moving'} at impact",
-                gid=f"pre_impact_{key}",
-                zorder=3,
-            )
+            style = {
+                "ls": ":",
+                "hatch": "///",
+                "label": f"{label} {'standing' if standing else 'moving'} at impact",
+                "gid": f"pre_impact_{key}",
+            }
+        start = _add_vehicle(
+            ax,
+            body_polygon(vehicle, at, heading_at),
+            None,
+            face="none",
+            edge=colour.line,
+            alpha=0.9,
+            zorder=3,
+            **style,
+        )
+        if key not in scenario.pair:
             ax.plot(*at, marker="+", color=colour.line, ms=9, mew=1.5, zorder=5)
         legend.add(i, start)
         if evidence is not None:
