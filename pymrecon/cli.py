@@ -7,6 +7,7 @@ exit code 2; no traceback.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import math
@@ -329,21 +330,40 @@ class _Progress:
         return f"{value:>{width}.{decimals}f}" if value is not None else f"{'-':>{width}}"
 
     def __call__(self, entry: dict[str, Any]) -> None:
+        if entry.get("phase") == "posterior":
+            ess = entry["ess_min"]
+            tau = entry["tau_max"]
+            text = (
+                f"posterior step {entry['step']:>5}  acceptance {entry['acceptance']:.2f}  "
+                f"tau {'-' if not math.isfinite(tau) else f'{tau:.0f}'} steps  ESS of the "
+                f"speeds {0 if ess is None or not math.isfinite(ess) else ess:.0f}/"
+                f"{entry['ess_target']:.0f}  evals {entry['evaluations']}  "
+                f"{entry['elapsed_s']:6.1f} s"
+            )
+            self._throttled(text)
+            return
         gen, elapsed = entry["gen"], entry["elapsed_s"]
         if entry.get("phase") == "refine":
             text = (
                 f"refine {gen:>4}  best {self._mm(entry['best'], 10, 3)} mm  "
                 f"evals {entry['nevals']:>3}  {elapsed:6.1f} s"
             )
-            now = time.monotonic()
-            if self.tty:
-                self._write(text, final=False)
-            elif now - self.shown_at >= self.LOG_EVERY_S:
-                self._write(text)
-                self.shown_at, self.pending = now, ""
-            else:
-                self.pending = text
+            self._throttled(text)
             return
+        self._generation(entry, gen, elapsed)
+
+    def _throttled(self, text: str) -> None:
+        """An updating line on a terminal; in a log, one line every LOG_EVERY_S."""
+        now = time.monotonic()
+        if self.tty:
+            self._write(text, final=False)
+        elif now - self.shown_at >= self.LOG_EVERY_S:
+            self._write(text)
+            self.shown_at, self.pending = now, ""
+        else:
+            self.pending = text
+
+    def _generation(self, entry: dict[str, Any], gen: int, elapsed: float) -> None:
         if self.previous is not None and gen == self.previous[0] + 1:
             self.durations.append(elapsed - self.previous[1])
         self.previous = (gen, elapsed)
@@ -404,6 +424,8 @@ def _format_reconstruction(data: dict[str, Any]) -> str:
     ]
     lines += [f"WARNING: {text}" for text in data.get("warnings", ())]
     lines.append(_format_simulation(data["solution"]))
+    if data.get("uncertainty"):
+        lines.append(_format_uncertainty(data["uncertainty"]))
     error = data.get("truth_error")
     if error:
         parts = []
@@ -413,6 +435,38 @@ def _format_reconstruction(data: dict[str, Any]) -> str:
             else:
                 parts.append(f"{key} {value:+.3g}")
         lines.append("Error against the known truth: " + ", ".join(parts))
+    return "\n".join(lines)
+
+
+#: Decimals of an interval by unit in the summary: speeds to 0.1 km/h.
+_DECIMALS = {"km/h": 1, "deg": 1, "m": 2, "kJ": 1, "": 3, "deg/s": 1, "kg": 0}
+
+
+def _format_uncertainty(u: dict[str, Any]) -> str:
+    """The posterior in the summary: every interval as ``median [5 %, 95 %]``, the
+    probabilities asked for, the diagnostics in a line, the identifiability in words."""
+    d = u["diagnostics"]
+    ess = [v for k, v in d["ess"].items() if k.endswith(".speed_kmh") and v is not None]
+    lines = [
+        f"Posterior: {d['samples']} samples of {d['ensembles']} ensemble(s) x {d['walkers']} "
+        f"walkers, {d['steps']} steps ({d['burn_in_steps']} burn-in), {d['evaluations']} "
+        f"evaluations, acceptance {d['acceptance']:.2f}, effective samples of the speeds "
+        f"{min(ess) if ess else 0:.0f}, "
+        + ("converged" if u["converged"] else "NOT CONVERGED: no interval is reported")
+    ]
+    if u["intervals"]:
+        lines.append("  quantity                    median [5 %, 95 %]")
+        for name, iv in u["intervals"].items():
+            n = _DECIMALS.get(iv["unit"], 3)
+            fixed = "  (fixed)" if iv.get("fixed") else ""
+            lines.append(
+                f"  {name:<26}  {iv['p50']:.{n}f} [{iv['p05']:.{n}f}, {iv['p95']:.{n}f}] "
+                f"{iv['unit']}{fixed}".rstrip()
+            )
+    for name, p in u["probabilities"].items():
+        quantity, _, limit = name.partition(">")
+        lines.append(f"  P({quantity} > {limit} km/h) = {p:.2f}")
+    lines += [f"  {text}" for text in u["identifiability"].get("text", ())]
     return "\n".join(lines)
 
 
@@ -501,6 +555,32 @@ def _warm_up(problem: Any) -> None:
     problem.evaluate_many(vectors.tolist())
 
 
+def _speed_limits(text: str | None, scenario: Any) -> dict[str, float]:
+    """--speed-limit A=50,B=30: km/h by vehicle name, each a vehicle of the scenario."""
+    from pymrecon.reconstruction import check_speed_limits
+
+    if not text:
+        return {}
+    out: dict[str, float] = {}
+    for item in text.split(","):
+        name, sep, value = item.strip().partition("=")
+        if not sep or not name.strip():
+            raise InputError("--speed-limit", f"must be NAME=KMH[,NAME=KMH...], got {text!r}")
+        try:
+            number = float(value)
+        except ValueError:
+            raise InputError(
+                "--speed-limit",
+                f"{name.strip()}: the limit must be a number of km/h, got {value!r}",
+            ) from None
+        if not math.isfinite(number):
+            raise InputError("--speed-limit", f"{name.strip()}: must be finite, got {value!r}")
+        if name.strip() in out:
+            raise InputError("--speed-limit", f"{name.strip()} is given twice")
+        out[name.strip()] = number
+    return check_speed_limits(scenario, out)
+
+
 def _resume_command(args: argparse.Namespace) -> str:
     return f"pymrecon reconstruct {args.scenario} --out {args.out} --resume (and the same options)"
 
@@ -549,7 +629,12 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
         threshold_mm=args.threshold_mm,
         refine_evaluations=0 if args.no_refine else args.refine_evaluations,
         placement=False if args.no_placement else None,
+        posterior=False if args.no_uncertainty else None,
+        posterior_evaluations=args.posterior_evaluations,
     )
+    limits = _speed_limits(args.speed_limit, scenario)
+    if limits and not settings.posterior:
+        raise InputError("--speed-limit", "needs the posterior: drop --no-uncertainty")
     problem = ReconstructionProblem.from_scenario(scenario)  # the gene space and evidence
     with _say_if_slow(
         "compiling the simulation kernel (once after an install: a few seconds)",
@@ -599,11 +684,11 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
         checkpoint_path = out / CHECKPOINT_NAME
         resume = read_checkpoint(checkpoint_path, key) if args.resume else None
         if resume is not None and not args.quiet:
-            where = (
-                f"generation {resume['ga']['gen']}"
-                if resume["phase"] == "ga"
-                else f"refinement iteration {resume['refine']['gen']}"
-            )
+            where = {
+                "ga": lambda: f"generation {resume['ga']['gen']}",
+                "refine": lambda: f"refinement iteration {resume['refine']['gen']}",
+                "posterior": lambda: "the posterior sampling",
+            }[resume["phase"]]()
             print(f"pymrecon: resuming at {where} from {checkpoint_path}", file=sys.stderr)
         cleared = [False]
 
@@ -631,6 +716,7 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
                     resume=resume,
                     should_stop=lambda: stop["signal"] is not None,
                     batch_progress=progress.batch if progress else None,
+                    speed_limits=limits,
                 )
             except KeyboardInterrupt:
                 _end_progress_line()
@@ -787,6 +873,12 @@ def _cmd_render(args: argparse.Namespace) -> int:
         except (KeyError, TypeError, ValueError) as exc:
             raise InputError("genes", f"unreadable result: {exc}", str(result_path)) from None
         pre, impact = space.decode(vector)
+        inputs = space.inputs(vector)  # a searched road friction or mass: the solution's
+        if inputs is not None:
+            from pymrecon.forward import candidate_model
+
+            road, vehicles, _ = candidate_model(scenario, inputs)
+            scenario = dataclasses.replace(scenario, scene=road, vehicles=vehicles)
         title = f"{scenario.name or source.name}: reconstruction"
         state_field, state_source = "genes", str(result_path)
         for text in result.get("warnings") or ():  # what the run said of this solution
@@ -897,6 +989,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rec.add_argument(
         "--no-refine", action="store_true", help="the GA alone, as in the paper (no refinement)"
+    )
+    rec.add_argument(
+        "--no-uncertainty",
+        action="store_true",
+        help="skip the posterior sampling after the search (no intervals)",
+    )
+    rec.add_argument(
+        "--posterior-evaluations",
+        type=int,
+        help="the posterior sampler's budget of simulated candidates (default 200000)",
+    )
+    rec.add_argument(
+        "--speed-limit",
+        metavar="NAME=KMH,...",
+        help="report the posterior probability that each named vehicle was faster, e.g. A=50,B=30",
     )
     rec.add_argument(
         "--no-placement",

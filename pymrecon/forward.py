@@ -1,4 +1,9 @@
-"""The forward model: pre-impact state -> impact -> motion to rest -> rest positions."""
+"""The forward model: pre-impact state -> impact -> motion to rest -> rest positions.
+
+A candidate may also bring its own uncertain inputs (:class:`Inputs`: the road's friction
+and the vehicles' masses); without them (None) the scenario's scene and vehicles are used
+as they are.
+"""
 
 from __future__ import annotations
 
@@ -20,7 +25,9 @@ from pymrecon.model.scenario import (
     PreImpact,
     RestEvidence,
     Scenario,
+    Scene,
     SimulationSettings,
+    check_limits,
 )
 from pymrecon.model.vehicle import Vehicle
 from pymrecon.motion.pymunk.batched import simulate_many
@@ -29,6 +36,83 @@ from pymrecon.physics.crash import Crash, collide, collide_many
 from pymrecon.units import deg_to_rad, kmh_to_mps
 
 Vec = NDArray[np.float64]
+
+
+def vehicle_with_mass(vehicle: Vehicle, mass_kg: float) -> Vehicle:
+    """``vehicle`` with another mass and the same radius of gyration (its yaw inertia
+    scales with the mass; the outline, axles and aerodynamics stay): ``vehicle`` itself
+    when the mass is its own."""
+    if mass_kg == vehicle.mass_kg:
+        return vehicle
+    inertia = vehicle.yaw_inertia_kgm2 * (mass_kg / vehicle.mass_kg)
+    return replace(vehicle, mass_kg=float(mass_kg), yaw_inertia_kgm2=inertia)
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """A candidate's uncertain inputs of the forward model: the tyre-road friction ``mu``
+    (the whole road's) and the mass of every vehicle, ``mass_kg`` (kg) in the order of the
+    scenario's ``names``. A vehicle of another mass keeps its radius of gyration
+    (:func:`vehicle_with_mass`). ``pymrecon.inference.genes.GeneSpace.inputs`` gives them
+    for a gene vector; where a function takes ``inputs=None``, the scenario's own are used
+    (its scene and vehicles as they are: the usual path)."""
+
+    mu: float
+    mass_kg: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        check_limits("mu", self.mu)
+        object.__setattr__(self, "mu", float(self.mu))
+        if not isinstance(self.mass_kg, (tuple, list)):
+            raise InputError("mass_kg", f"must be one mass a vehicle, got {self.mass_kg!r}")
+        for m in self.mass_kg:
+            check_limits("mass_kg", m)
+        object.__setattr__(self, "mass_kg", tuple(float(m) for m in self.mass_kg))
+
+    @classmethod
+    def of(cls, scenario: Scenario) -> Inputs:
+        """The scenario's own inputs: its scene's mu and its vehicles' masses."""
+        return cls(scenario.scene.mu, tuple(v.mass_kg for v in scenario.vehicles))
+
+    def scene(self, scenario: Scenario) -> Scene:
+        """The scenario's scene with this friction (the scene itself when it is its own)."""
+        if self.mu == scenario.scene.mu:
+            return scenario.scene
+        return replace(scenario.scene, mu=self.mu)
+
+    def vehicles(self, scenario: Scenario) -> tuple[Vehicle, ...]:
+        """The scenario's vehicles with these masses, in the order of its ``names``."""
+        if len(self.mass_kg) != len(scenario.vehicles):
+            raise InputError(
+                "mass_kg",
+                f"gives {len(self.mass_kg)} masses for {len(scenario.vehicles)} vehicles",
+            )
+        return tuple(
+            vehicle_with_mass(v, m) for v, m in zip(scenario.vehicles, self.mass_kg, strict=True)
+        )
+
+
+def candidate_model(
+    scenario: Scenario, inputs: Inputs | None
+) -> tuple[Scene, tuple[Vehicle, ...], tuple[Vehicle, Vehicle]]:
+    """The road, every vehicle (the scenario's order) and the pair of the primary impact
+    of a candidate with these inputs (None: the scenario's own)."""
+    if inputs is None:
+        return scenario.scene, scenario.vehicles, scenario.pair_vehicles
+    vehicles = inputs.vehicles(scenario)
+    ia, ib = scenario.pair_index
+    return inputs.scene(scenario), vehicles, (vehicles[ia], vehicles[ib])
+
+
+def candidate_pairs(
+    scenario: Scenario, inputs: Sequence[Inputs | None] | None
+) -> list[tuple[Vehicle, Vehicle]] | None:
+    """Each candidate's pair of the primary impact with its inputs (the
+    ``candidate_vehicles`` of :func:`pymrecon.physics.crash.collide_many`), or None when
+    every candidate's inputs are the scenario's own (``inputs`` None, or all None)."""
+    if inputs is None or all(i is None for i in inputs):
+        return None
+    return [candidate_model(scenario, i)[2] for i in inputs]
 
 
 @dataclass(frozen=True)
@@ -123,15 +207,22 @@ def free_start(vehicle: Vehicle, state: FreeState) -> BodyStart:
     )
 
 
-def all_starts(scenario: Scenario, crash: Crash, pre: PreImpact) -> list[BodyStart]:
+def all_starts(
+    scenario: Scenario,
+    crash: Crash,
+    pre: PreImpact,
+    vehicles: Sequence[Vehicle] | None = None,
+) -> list[BodyStart]:
     """Every vehicle's start of the motion, in the scenario's order: the pair just after
-    the primary impact, the others at their own pre-impact states."""
+    the primary impact, the others at their own pre-impact states. ``vehicles`` (in the
+    scenario's order; default the scenario's) are the candidate's (masses: :class:`Inputs`)."""
+    vehicles = scenario.vehicles if vehicles is None else tuple(vehicles)
     starts: list[BodyStart | None] = [None] * len(scenario.names)
     ia, ib = scenario.pair_index
-    starts[ia], starts[ib] = body_starts(scenario.pair_vehicles, crash)
+    starts[ia], starts[ib] = body_starts((vehicles[ia], vehicles[ib]), crash)
     for name, state in pre.others.items():
         i = scenario.names.index(name)
-        starts[i] = free_start(scenario.vehicles[i], state)
+        starts[i] = free_start(vehicles[i], state)
     if any(s is None for s in starts):
         missing = [n for n, s in zip(scenario.names, starts, strict=True) if s is None]
         raise InputError(f"pre_impact.{missing[0]}", "has no state: every vehicle needs one")
@@ -143,16 +234,19 @@ def run_forward(
     pre: PreImpact,
     impact: ImpactModel | None = None,
     settings: SimulationSettings | None = None,
+    inputs: Inputs | None = None,
 ) -> ForwardResult:
     """Impact then motion to rest of one pre-impact state of the scenario's vehicles (with
-    these impact coefficients and simulation settings, default the scenario's)."""
+    these impact coefficients, simulation settings and inputs, friction and masses, default
+    the scenario's)."""
     impact = impact or scenario.impact
-    crash = collide(scenario.pair_vehicles, pre, impact)
+    scene, vehicles, pair = candidate_model(scenario, inputs)
+    crash = collide(pair, pre, impact)
     if not crash.feasible:
         return ForwardResult(pre, crash, None, None, scenario.names)
     motion = simulate_motion(
-        all_starts(scenario, crash, pre),
-        scenario.scene,
+        all_starts(scenario, crash, pre, vehicles),
+        scene,
         settings or scenario.simulation,
         held_pairs=(scenario.pair_index,),
         contact_restitution=impact.restitution,
@@ -174,16 +268,32 @@ class CandidateRest:
 
 
 def run_many(
-    scenario: Scenario, pres: Sequence[PreImpact], impacts: Sequence[ImpactModel]
+    scenario: Scenario,
+    pres: Sequence[PreImpact],
+    impacts: Sequence[ImpactModel],
+    inputs: Sequence[Inputs | None] | None = None,
 ) -> list[CandidateRest]:
     """:func:`run_forward` of many candidates, their motions simulated together in one
     Pymunk space: rest markers equal to run_forward's, and each candidate's the same
-    whatever else is in the call."""
-    crashes = collide_many(scenario.pair_vehicles, pres, impacts)
-    physical = [i for i, c in enumerate(crashes) if c.feasible]
+    whatever else is in the call. ``inputs``: one :class:`Inputs` (or None: the
+    scenario's own) a candidate; None: the scenario's own for all."""
+    if inputs is not None and len(inputs) != len(pres):
+        raise ValueError(f"{len(inputs)} inputs for {len(pres)} candidates")
+    if inputs is None or all(i is None for i in inputs):  # the usual path
+        crashes = collide_many(scenario.pair_vehicles, pres, impacts)
+        physical = [i for i, c in enumerate(crashes) if c.feasible]
+        scenes: Scene | list[Scene] = scenario.scene
+        starts = [all_starts(scenario, crashes[i], pres[i]) for i in physical]
+    else:
+        models = [candidate_model(scenario, i) for i in inputs]
+        pairs = [m[2] for m in models]
+        crashes = collide_many(scenario.pair_vehicles, pres, impacts, candidate_vehicles=pairs)
+        physical = [i for i, c in enumerate(crashes) if c.feasible]
+        scenes = [models[i][0] for i in physical]  # still one space: see simulate_many
+        starts = [all_starts(scenario, crashes[i], pres[i], models[i][1]) for i in physical]
     rests = simulate_many(
-        [all_starts(scenario, crashes[i], pres[i]) for i in physical],
-        scenario.scene,
+        starts,
+        scenes,
         scenario.simulation,
         held_pairs=(scenario.pair_index,),
         contact_restitution=[impacts[i].restitution for i in physical],

@@ -19,18 +19,26 @@ import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from contextlib import ExitStack
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from pymrecon.algorithms.algorithm import Algorithm
 from pymrecon.algorithms.cmaes import CMAESRefinement
 from pymrecon.algorithms.ga import GeneticAlgorithm, NoPhysicalCandidate, SearchSettings
+from pymrecon.algorithms.sampler import TAU_MULTIPLE, EnsembleSampler
 from pymrecon.errors import InputError
 from pymrecon.inference.diagnose import explain_no_physical_impact
 from pymrecon.inference.evaluation import AT_REST, Evaluation, rank_of_row
+from pymrecon.inference.genes import period_of
+from pymrecon.inference.identifiability import identifiability
+from pymrecon.inference.posterior import LogPosterior, Prior, jacobian, laplace_starts
 from pymrecon.inference.problem import ReconstructionProblem
-from pymrecon.inference.result import ReconstructionResult, Solution
+from pymrecon.inference.result import ReconstructionResult, Solution, scenario_with_solution
+from pymrecon.inference.uncertainty import NEGLIGIBLE_MODE, Chain, Uncertainty, summarise
+from pymrecon.model.quantities import SPEED_MAX_KMH
 from pymrecon.model.scenario import Scenario
 from pymrecon.parallel.runner import (
     BatchEvaluator,
@@ -92,7 +100,8 @@ def settings_from_scenario(
         raise InputError(f"search.{field}", problem, scenario.source) from None
 
 
-#: Receives each logbook row as it is recorded.
+#: Receives each logbook row as it is recorded (and each row of the sampler's trace, whose
+#: ``phase`` is "posterior").
 Progress = Callable[[dict[str, Any]], None]
 
 
@@ -153,6 +162,7 @@ def reconstruct(
     resume: dict[str, Any] | None = None,
     should_stop: Callable[[], bool] | None = None,
     batch_progress: BatchProgress | None = None,
+    speed_limits: dict[str, float] | None = None,
 ) -> Reconstruction:
     """Search the pre-impact state whose simulated rest positions match the evidence:
     the GA, then (``settings.refine_evaluations`` > 0) a CMA-ES refinement of its best.
@@ -167,11 +177,18 @@ def reconstruct(
     got. ``workers`` is capped at the cores and at the Pymunk spaces a generation is split
     into (a warning says so). A search whose initial population holds no physical impact
     stops with an InputError naming the bounds that exclude them.
+
+    Then (``settings.posterior``) the posterior of the genes is sampled from every distinct
+    basin the search found (pymrecon.algorithms.sampler), and the result's ``uncertainty``
+    holds the intervals, the probabilities that each vehicle in ``speed_limits`` (km/h by
+    name) was faster, the diagnostics and the warnings (pymrecon.inference.uncertainty);
+    None when it was skipped, or interrupted (resume to finish it).
     """
     problem = ReconstructionProblem.from_scenario(scenario)
     settings = settings or settings_from_scenario(scenario)
+    limits = check_speed_limits(scenario, speed_limits)
     start = time.perf_counter()
-    refining = resume is not None and resume["phase"] == "refine"
+    phase = resume["phase"] if resume is not None else "ga"
     with ExitStack() as stack:
         run = _runner(stack, runner, executor, workers, settings)
         search = _Search(
@@ -183,14 +200,36 @@ def reconstruct(
             should_stop,
             batch_progress,
         )
-        if refining:
+        if phase == "posterior":
             ga = resume["ga"]  # type: ignore[index]
+            found = resume["search"]  # type: ignore[index]
+            logbook, vectors = list(found["logbook"]), [list(v) for v in found["vectors"]]
+            evaluations, stop_reason = int(found["evaluations"]), str(found["stop_reason"])
         else:
-            ga = search.genetic(resume["ga"] if resume is not None else None)
-        logbook, vectors, evaluations, stop_reason = search.refined(
-            ga, resume if refining else None
-        )
-    solutions = tuple(_solution(problem, v) for v in vectors)
+            ga = (
+                resume["ga"]
+                if phase == "refine"
+                else search.genetic(  # type: ignore[index]
+                    resume["ga"] if resume is not None else None
+                )
+            )
+            logbook, vectors, evaluations, stop_reason = search.refined(
+                ga, resume if phase == "refine" else None
+            )
+        solutions = tuple(_solution(problem, v) for v in vectors)
+        uncertainty = None
+        if settings.posterior and "interrupted" not in stop_reason and solutions[0].at_rest:
+            found = {
+                "logbook": logbook,
+                "vectors": vectors,
+                "evaluations": evaluations,
+                "stop_reason": stop_reason,
+            }
+            uncertainty = search.posterior(
+                ga, found, solutions, resume if phase == "posterior" else None, limits
+            )
+            if uncertainty is None:
+                stop_reason += ", then posterior: interrupted"
     return Reconstruction(
         scenario=scenario,
         space=problem.space,
@@ -204,7 +243,33 @@ def reconstruct(
         feasibility_checks=ga.get("feasibility_checks", 0),
         wall_time_s=time.perf_counter() - start,
         workers=run.workers,
+        uncertainty=uncertainty,
+        speed_limits=limits,
     )
+
+
+def check_speed_limits(
+    scenario: Scenario, limits: dict[str, float] | None, field: str = "--speed-limit"
+) -> dict[str, float]:
+    """Speed limits (km/h) by vehicle name, checked: a vehicle of the scenario, a speed
+    within [0, SPEED_MAX_KMH]."""
+    out = {}
+    for name, value in (limits or {}).items():
+        if name not in scenario.names:
+            raise InputError(
+                field,
+                f"{name!r} is not a vehicle of the scenario ({', '.join(scenario.names)})",
+                scenario.source,
+            )
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise InputError(field, f"{name}: the limit must be a number of km/h, got {value!r}")
+        if not 0.0 <= float(value) <= SPEED_MAX_KMH:
+            raise InputError(
+                field,
+                f"{name}: the limit must be within [0, {SPEED_MAX_KMH:g}] km/h, got {value:g}",
+            )
+        out[name] = float(value)
+    return out
 
 
 @dataclass(frozen=True)
@@ -296,6 +361,155 @@ class _Search:
             f"{stop_reason}, then refinement: {why}",
         )
 
+    def posterior(
+        self,
+        ga: dict[str, Any],
+        found: dict[str, Any],
+        solutions: Sequence[Solution],
+        resume: dict[str, Any] | None,
+        speed_limits: dict[str, float],
+    ) -> Uncertainty | None:
+        """Sample the posterior from the basins of ``solutions`` (a posterior-phase state:
+        ``resume``); its summary, or None when ``should_stop`` interrupted it (the state is
+        checkpointed first)."""
+        problem, settings = self.problem, self.settings
+        space = problem.space
+        prior = Prior.of(space)
+        log_posterior = LogPosterior(prior)
+        fame = [
+            (np.array(s.vector), log_posterior.of_one(s.vector, s.evaluation), s.evaluation.chi2)
+            for s in solutions
+            if s.at_rest
+        ]
+        fame.sort(key=lambda f: -f[1])
+        basins = distinct_basins(
+            problem,
+            log_posterior,
+            [f[0] for f in fame],
+            [f[1] for f in fame],
+            settings.posterior_modes,
+        )
+        d = len(space)
+        walkers = settings.walkers_for(d)
+        rng = np.random.default_rng(settings.seed)
+        jacobians = [jacobian(problem.whitened_many, fame[b][0], prior.support) for b in basins]
+        starts = np.stack(
+            [
+                laplace_starts(fame[b][0], j, prior, walkers, rng)
+                for b, j in zip(basins, jacobians, strict=True)
+            ]
+        )
+        speeds = [i for i, n in enumerate(space.names) if n.endswith(".speed_kmh")]
+        sampler = EnsembleSampler(
+            starts,
+            np.stack([fame[b][0] for b in basins]),
+            prior.support,
+            log_posterior,
+            seed=settings.seed,
+            max_evaluations=settings.posterior_evaluations,
+            ess_target=settings.posterior_ess,
+            watched=speeds or range(d),
+        )
+        if resume is not None:
+            sampler.load_state_dict(resume["posterior"])
+        on_checkpoint = self.on_checkpoint
+        # small batches: a Pymunk space's fixed cost outweighs splitting a few candidates
+        evaluate = BatchEvaluator(
+            problem,
+            self.evaluate.runner,
+            settings.evaluation_spaces,
+            self.batch_progress,
+            least=POSTERIOR_SPACE_CANDIDATES,
+        )
+
+        def checkpoint() -> None:
+            if on_checkpoint is not None:
+                state = sampler.state_dict()
+                on_checkpoint({"phase": "posterior", "ga": ga, "search": found, "posterior": state})
+
+        while not sampler.done:
+            if self.should_stop is not None and self.should_stop():
+                checkpoint()
+                return None
+            row = sampler.tell(evaluate(sampler.ask(), placed=False))
+            if row is not None:
+                if self.progress is not None:
+                    self.progress({"phase": "posterior", **row, "ess_target": sampler.ess_target})
+                checkpoint()
+        names = space.names
+        widths = space.high - space.low
+        chain = Chain(
+            kept=sampler.kept(),
+            log_probs=np.array(sampler.log_probs)[sampler.steps - len(sampler.kept()) :],
+            tau=sampler.autocorrelation(),
+            acceptance=sampler.acceptance(),
+            converged=sampler.converged,
+            stop_reason=sampler.stop_reason,
+            steps=sampler.steps,
+            evaluations=sampler.evaluations,
+            tau_multiple=TAU_MULTIPLE,
+            ess_target=sampler.ess_target,
+            wall_time_s=sampler.elapsed_s(),
+            budget=sampler.max_evaluations,
+        )
+        ident = identifiability(jacobians[0], names, widths)
+        return summarise(problem, chain, fame, ident, speed_limits)
+
+
+def distinct_basins(
+    problem: ReconstructionProblem,
+    log_posterior: LogPosterior,
+    vectors: Sequence[Any],
+    log_posteriors: Sequence[float],
+    most: int,
+) -> list[int]:
+    """The candidates (indices; ``vectors`` best first) that each start a basin of the
+    posterior: one whose posterior density is within e^NEGLIGIBLE_MODE of the best's and
+    that no better chosen one reaches along a straight line without the density falling
+    more than e^BASIN_DIP below the lower of the two (checked at BASIN_CHECKS points; two
+    candidates within BASIN_DISTANCE of every gene's range are one basin without a check);
+    at most ``most``. The candidates' own evaluations are not redone: the checks are
+    simulated here, in this process."""
+    space = problem.space
+    widths = space.high - space.low
+    periods = np.array([period_of(space, n) for n in space.names])
+    wraps = np.isfinite(periods)
+    chosen: list[int] = []
+    for i, (x, lp) in enumerate(zip(vectors, log_posteriors, strict=True)):
+        if not np.isfinite(lp) or lp < log_posteriors[0] - NEGLIGIBLE_MODE:
+            continue
+        joined = False
+        for j in chosen:
+            delta = np.asarray(x, dtype=float) - np.asarray(vectors[j], dtype=float)
+            delta[wraps] = (delta[wraps] + 0.5 * periods[wraps]) % periods[wraps] - 0.5 * periods[
+                wraps
+            ]
+            if np.all(np.abs(delta) <= BASIN_DISTANCE * np.where(widths > 0, widths, 1.0)):
+                joined = True
+                break
+            t = np.linspace(0.0, 1.0, BASIN_CHECKS + 2)[1:-1, None]
+            line = np.asarray(vectors[j], dtype=float) + t * delta
+            line = log_posterior.prior.support.wrap(line)
+            values = log_posterior(line, problem.evaluate_many(line.tolist()))
+            if np.all(values >= min(lp, log_posteriors[j]) - BASIN_DIP):
+                joined = True
+                break
+        if not joined:
+            chosen.append(i)
+        if len(chosen) == most:
+            break
+    return chosen
+
+
+#: The fewest candidates of a posterior batch simulated in one Pymunk space.
+POSTERIOR_SPACE_CANDIDATES = 8
+#: Two candidates within this fraction of every gene's range are in one basin.
+BASIN_DISTANCE = 0.02
+#: Points on the line between two candidates where the posterior density is checked, and
+#: how far (log) below the lower of the two it may fall for them to share a basin.
+BASIN_CHECKS = 3
+BASIN_DIP = 2.0
+
 
 def _solution(problem: ReconstructionProblem, vector: Sequence[float]) -> Solution:
     """A candidate simulated again on its own (the one-candidate path), in physical terms."""
@@ -307,6 +521,7 @@ def _solution(problem: ReconstructionProblem, vector: Sequence[float]) -> Soluti
         impact=impact,
         forward=forward,
         evaluation=problem.evaluation_of(forward, vector),
+        inputs=problem.space.inputs(vector),
     )
 
 
@@ -348,7 +563,7 @@ class Reconstruction(ReconstructionResult):
         from pymrecon.plot.figures import rest_overlay_figure
 
         return rest_overlay_figure(
-            replace(self.scenario, impact=self.best.impact),
+            scenario_with_solution(self.scenario, self.best),
             self.best.forward,
             stiffness=self.best.values,
         )
@@ -363,5 +578,9 @@ class Reconstruction(ReconstructionResult):
         from pymrecon.plot.report import render_motion
 
         return render_motion(
-            self.scenario, self.best.forward.pre_impact, self.best.impact, path, **options
+            scenario_with_solution(self.scenario, self.best),
+            self.best.forward.pre_impact,
+            self.best.impact,
+            path,
+            **options,
         )

@@ -106,7 +106,12 @@ def test_candidates_do_not_interact():
 def test_refinement_drives_the_fitness_below_a_millimetre_on_a_paper_case():
     scenario = load_scenario(SCENARIOS / "oblique_lateral.toml")
     settings = SearchSettings(
-        population=40, generations=8, seed=1, refine_evaluations=2500, refine_target_mm=0.5
+        population=40,
+        generations=8,
+        seed=1,
+        refine_evaluations=2500,
+        refine_target_mm=0.5,
+        posterior=False,
     )
     result = reconstruct(scenario, settings)
     ga_best = min(e["best"] for e in result.logbook if e["phase"] == "ga")

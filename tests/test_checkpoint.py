@@ -32,6 +32,7 @@ SETTINGS = SearchSettings(
     refine_population=8,
     threshold_mm=0.0,
     refine_target_mm=0.0,
+    posterior=False,
 )
 
 
@@ -146,7 +147,10 @@ GA_CASES = {
         _set("ga", "hall_of_fame", value=lambda rows: rows + rows[:1]),
         "ga.hall_of_fame has 11 rows, must be between 1 and 10",
     ),
-    "an unknown phase": (_set("phase", value="cma"), 'phase is "cma", not "ga" or "refine"'),
+    "an unknown phase": (
+        _set("phase", value="cma"),
+        'phase is "cma", not "ga", "refine" or "posterior"',
+    ),
 }
 
 REFINE_CASES = {
@@ -268,7 +272,8 @@ def test_another_scenario_is_said_to_differ(tmp_path, scenario, ga_state):
 
 def test_a_checkpoint_of_an_older_format_is_refused_saying_so(tmp_path, scenario, ga_state):
     """Formats 1 and 2 held penalised fitness values, which do not turn into the ranks
-    of evaluation records exactly: they are refused in one line naming their version."""
+    of evaluation records exactly, and format 3 evaluation records without the measurement
+    uncertainties: they are refused in one line naming their version."""
     key = fingerprint(scenario, SETTINGS)
     path = tmp_path / CHECKPOINT_NAME
     content = dataclasses.replace(scenario, source=None)  # what format 1 hashed
@@ -279,8 +284,15 @@ def test_a_checkpoint_of_an_older_format_is_refused_saying_so(tmp_path, scenario
         with pytest.raises(InputError) as info:
             read_checkpoint(path, key)
         message = str(info.value)
-        assert f"checkpoint format version {version} is not 3 (written by pymrecon " in message
+        assert f"checkpoint format version {version} is not 4 (written by pymrecon " in message
         assert "penalised fitness values" in message and "\n" not in message
+    data = {"format": "pymrecon-checkpoint", "version": 3, "fingerprint": key.to_dict()}
+    path.write_text(json.dumps({**data, "pymrecon_version": "0.2.0", "state": ga_state}))
+    with pytest.raises(InputError) as info:
+        read_checkpoint(path, key)
+    message = str(info.value)
+    assert "checkpoint format version 3 is not 4 (written by pymrecon " in message
+    assert "lack the measurement uncertainties" in message and "\n" not in message
     # the current format is checked as before: its fingerprint, then its state
     write_checkpoint(path, key, ga_state)
     assert read_checkpoint(path, key) == ga_state
@@ -406,7 +418,7 @@ def test_the_cli_refuses_a_corrupt_checkpoint_in_one_line(tmp_path, capsys):
     out = tmp_path / "run"
     run = ["reconstruct", str(SCENARIOS / "oblique_lateral.toml"), "--out", str(out)]
     run += ["--population", "6", "--generations", "1", "--no-refine", "--seed", "2"]
-    run += ["--workers", "1", "--quiet", "--no-figures"]
+    run += ["--workers", "1", "--quiet", "--no-figures", "--no-uncertainty"]
     assert main(run) == 0
     data = json.loads((out / CHECKPOINT_NAME).read_text())
     data["state"]["ga"]["gen"] = 999

@@ -189,7 +189,7 @@ def test_identification_recovers_both_stiffness_coefficients_of_a_vehicle(vehicl
         case,
         SearchSettings(
             population=16, generations=4, refine_evaluations=600, refine_population=12,
-            refine_target_mm=0.001,
+            refine_target_mm=0.001, posterior=False,
         ),
     )  # fmt: skip
     found = result.best.values

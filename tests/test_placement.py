@@ -140,7 +140,9 @@ def test_a_contact_normal_fixed_in_the_ground_only_shifts():
 
 def test_placement_speeds_up_the_search_and_can_be_switched_off():
     scenario = load_scenario(SCENARIOS / "oblique_lateral.toml")
-    settings = SearchSettings(population=30, generations=6, seed=5, refine_evaluations=0)
+    settings = SearchSettings(
+        population=30, generations=6, seed=5, refine_evaluations=0, posterior=False
+    )
     placed = reconstruct(scenario, settings)
     plain = reconstruct(scenario, replace(settings, placement=False))
     assert placed.best.fitness_mm < plain.best.fitness_mm

@@ -208,6 +208,7 @@ def test_cli_reconstruct_writes_figures_and_render_dir_makes_a_video(tmp_path):
         "1",
         "--quiet",
         "--no-refine",
+        "--no-uncertainty",
     )
     assert proc.returncode == 0, proc.stderr
     for name in ("convergence.png", "rest_overlay.png", "scenario.toml"):
@@ -745,7 +746,7 @@ def test_reconstruction_figures_of_three_vehicles(parked, tmp_path):
 
     scenario, forward, _ = parked
     best = types.SimpleNamespace(
-        impact=scenario.impact, forward=forward, fitness_mm=12.3, values={}
+        impact=scenario.impact, forward=forward, fitness_mm=12.3, values={}, inputs=None
     )
     result = types.SimpleNamespace(
         scenario=scenario,

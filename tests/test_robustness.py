@@ -42,6 +42,7 @@ RUN = [
     "1",
     "--quiet",
     "--no-figures",
+    "--no-uncertainty",
 ]
 
 
@@ -130,7 +131,7 @@ def test_ctrl_c_ends_the_generation_and_leaves_a_usable_checkpoint(tmp_path, uni
         ("{not json", "corrupt checkpoint (not valid JSON)"),
         ('{"format": "something-else"}', "not a pymrecon checkpoint"),
         (
-            '{"format": "pymrecon-checkpoint", "version": 3, "fingerprint": '
+            '{"format": "pymrecon-checkpoint", "version": 4, "fingerprint": '
             '{"scenario": "x", "settings": {}, "genes": []}, "state": {}}',
             "written for another scenario or other search settings",
         ),
@@ -171,7 +172,9 @@ def test_resume_with_other_settings_is_refused(tmp_path):
 
 def test_a_killed_worker_does_not_lose_the_run(tmp_path, monkeypatch):
     scenario = load_scenario(SCENARIOS / "oblique_rear.toml")
-    cfg = SearchSettings(population=12, generations=3, seed=5, refine_evaluations=0)
+    cfg = SearchSettings(
+        population=12, generations=3, seed=5, refine_evaluations=0, posterior=False
+    )
     clean = reconstruct(scenario, cfg, workers=2).to_dict()
     marker = tmp_path / "kill-one-worker"
     marker.write_text("")

@@ -31,7 +31,16 @@ from .conftest import SCENARIOS
 from .test_robustness import cli as spawn
 
 LATERAL = SCENARIOS / "oblique_lateral.toml"
-TINY = ["--population", "10", "--generations", "1", "--no-refine", "--workers", "1"]
+TINY = [
+    "--population",
+    "10",
+    "--generations",
+    "1",
+    "--no-refine",
+    "--no-uncertainty",
+    "--workers",
+    "1",
+]
 
 
 def run_main(capsys, *args):
@@ -237,7 +246,16 @@ def test_a_failed_atomic_write_names_the_users_file_not_the_temporary_one(tmp_pa
 
 # --- processes and signals -----------------------------------------------------------
 
-BIG = ["--population", "3000", "--generations", "4", "--no-refine", "--workers", "2"]
+BIG = [
+    "--population",
+    "3000",
+    "--generations",
+    "4",
+    "--no-refine",
+    "--no-uncertainty",
+    "--workers",
+    "2",
+]
 
 
 def without_repair(tmp_path: Path) -> Path:
@@ -388,7 +406,9 @@ def test_bounds_that_exclude_every_physical_impact_stop_the_run_naming_them(tmp_
 def test_bounds_with_a_physical_part_still_search():
     scenario = load_scenario(LATERAL)
     result = reconstruct(
-        scenario, SearchSettings(population=10, generations=1, refine_evaluations=0), workers=1
+        scenario,
+        SearchSettings(population=10, generations=1, refine_evaluations=0, posterior=False),
+        workers=1,
     )
     assert result.best.physical
 
@@ -537,7 +557,9 @@ def test_a_result_written_from_python_can_be_rendered(tmp_path, capsys):
     scenario = module.build()
     assert scenario.source is None
     result = reconstruct(
-        scenario, SearchSettings(population=8, generations=1, refine_evaluations=0), workers=1
+        scenario,
+        SearchSettings(population=8, generations=1, refine_evaluations=0, posterior=False),
+        workers=1,
     )
     out = tmp_path / "run"
     result.write(out, figures=False)

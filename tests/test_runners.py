@@ -50,7 +50,9 @@ def comparable(result):
 
 def test_serial_and_two_processes_and_any_executor_give_identical_result_data():
     scenario = load_scenario(SCENARIOS / "oblique_rear.toml")
-    settings = SearchSettings(population=24, generations=3, seed=11, refine_evaluations=80)
+    settings = SearchSettings(
+        population=24, generations=3, seed=11, refine_evaluations=80, posterior=False
+    )
     states = {}
 
     def run(name, **how):

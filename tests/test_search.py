@@ -157,7 +157,13 @@ def easy_case():
 def test_small_search_recovers_the_known_speeds_of_an_easy_case():
     scenario = easy_case()
     settings = SearchSettings(
-        population=20, generations=12, elite=2, threshold_mm=20.0, seed=3, refine_evaluations=0
+        population=20,
+        generations=12,
+        elite=2,
+        threshold_mm=20.0,
+        seed=3,
+        refine_evaluations=0,
+        posterior=False,
     )
     result = reconstruct(scenario, settings)
     error = result.truth_error()
@@ -177,7 +183,9 @@ def _comparable(result):
 
 def test_same_seed_same_result_whatever_the_worker_count(tmp_path):
     scenario = lateral()
-    settings = SearchSettings(population=10, generations=2, elite=2, seed=7, refine_evaluations=60)
+    settings = SearchSettings(
+        population=10, generations=2, elite=2, seed=7, refine_evaluations=60, posterior=False
+    )
     one = reconstruct(scenario, settings, workers=1)
     two = reconstruct(scenario, settings, workers=2)
     again = reconstruct(scenario, settings, workers=1)
@@ -187,7 +195,9 @@ def test_same_seed_same_result_whatever_the_worker_count(tmp_path):
 
 
 def test_logbook_and_results_export_round_trip(tmp_path):
-    settings = SearchSettings(population=8, generations=2, elite=1, seed=2, refine_evaluations=40)
+    settings = SearchSettings(
+        population=8, generations=2, elite=1, seed=2, refine_evaluations=40, posterior=False
+    )
     result = reconstruct(lateral(), settings)
     paths = result.write(tmp_path, figures=False)
     assert sorted(p.name for p in paths) == [
@@ -248,6 +258,7 @@ def test_cli_reconstruct_writes_results_and_refuses_a_used_directory(tmp_path):
         "4",
         "--refine-evaluations",
         "40",
+        "--no-uncertainty",
     ]
     proc = run_cli(*args)
     assert proc.returncode == 0, proc.stderr
@@ -284,7 +295,8 @@ def test_scenario_script_builds_a_case_whose_truth_reproduces_its_evidence():
     assert np.all(problem.space.low <= truth) and np.all(truth <= problem.space.high)
     assert problem.evaluate(truth).objective < 1e-6
     result = reconstruct(
-        scenario, SearchSettings(population=6, generations=1, elite=1, refine_evaluations=0)
+        scenario,
+        SearchSettings(population=6, generations=1, elite=1, refine_evaluations=0, posterior=False),
     )
     assert result.evaluations <= 6 + 5 and result.best.at_rest
     assert np.isfinite(result.best.fitness_mm)

@@ -87,7 +87,9 @@ def test_a_search_recovers_the_pre_impact_state_from_the_three_rest_positions(sc
     narrowed = dataclasses.replace(
         scenario, search=dataclasses.replace(scenario.search, bounds=bounds)
     )
-    settings = SearchSettings(seed=1, population=40, generations=10, refine_evaluations=800)
+    settings = SearchSettings(
+        seed=1, population=40, generations=10, refine_evaluations=800, posterior=False
+    )
     result = reconstruct(narrowed, settings)
     assert result.best.physical
     assert result.converged and result.best.fitness_mm < 100.0  # 6 markers: mm each

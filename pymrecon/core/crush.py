@@ -51,6 +51,35 @@ def crush_force_n(crush_m: Sequence[float], width_m: float, a_npm: float, b_npm2
     return sum(w * (a_npm + b_npm2 * (ci + cj) / 2.0) for ci, cj in itertools.pairwise(depths))
 
 
+def crush_sigmas(
+    crush_m: Sequence[float],
+    width_m: float,
+    a_npm: float,
+    b_npm2: float,
+    depth_sigma_m: float,
+    pdof_offset_rad: float = 0.0,
+) -> tuple[float, float]:
+    """The standard deviations of :func:`crush_energy_j` (J) and :func:`crush_force_n` (N)
+    when each depth is measured with an independent error of ``depth_sigma_m``: the root of
+    the summed squared sensitivities times the sigma (exact to first order; the force is
+    linear in the depths). Depth m enters the intervals either side of it, so
+    dE/dC_m = (1 + tan^2 alpha) sum over them of w (A/2 + B (2 C_m + C_other)/6) and
+    dF/dC_m = sum over them of w B/2."""
+    depths = [float(c) for c in crush_m]
+    w = width_m / (len(depths) - 1)
+    k = 1.0 + math.tan(pdof_offset_rad) ** 2
+    d_energy = [0.0] * len(depths)
+    d_force = [0.0] * len(depths)
+    for i, (ci, cj) in enumerate(itertools.pairwise(depths)):
+        d_energy[i] += k * w * (a_npm / 2.0 + b_npm2 * (2.0 * ci + cj) / 6.0)
+        d_energy[i + 1] += k * w * (a_npm / 2.0 + b_npm2 * (2.0 * cj + ci) / 6.0)
+        d_force[i] += w * b_npm2 / 2.0
+        d_force[i + 1] += w * b_npm2 / 2.0
+    energy = depth_sigma_m * math.sqrt(sum(d * d for d in d_energy))
+    force = depth_sigma_m * math.sqrt(sum(d * d for d in d_force))
+    return energy, force
+
+
 def energy_equivalent_speed_mps(energy_j: float, mass_kg: float) -> float:
     """EES: the speed at which the vehicle's kinetic energy equals ``energy_j``."""
     return math.sqrt(2.0 * max(energy_j, 0.0) / mass_kg)

@@ -74,6 +74,10 @@ class Evaluation:
     objective: float
     #: The gene vector the evaluation moved the candidate to (placement), else None.
     moved: tuple[float, ...] | None = None
+    #: The measurement uncertainty (standard deviation) of each residual, in its unit: of
+    #: each coordinate of a marker point, and of each crush mismatch. Empty when the impact
+    #: is not physical.
+    sigmas: tuple[float, ...] = ()
 
     @classmethod
     def physical_rest(
@@ -83,6 +87,7 @@ class Evaluation:
         objective: Objective,
         time_limit_reached: bool,
         moved: Sequence[float] | None = None,
+        sigmas: Sequence[float] = (),
     ) -> Evaluation:
         """A physical candidate: its residuals and the objective computed from them."""
         values = tuple(float(r) for r in residuals)
@@ -94,7 +99,18 @@ class Evaluation:
             bool(time_limit_reached),
             objective(values),
             None if moved is None else tuple(float(x) for x in moved),
+            tuple(float(x) for x in sigmas),
         )
+
+    @property
+    def chi2(self) -> float:
+        """The sum of the squared residuals in units of their uncertainty: -2 log of the
+        Gaussian likelihood, up to a constant (a marker's residual is its distance, so its
+        term covers both coordinates); +inf when the impact is not physical or the record
+        has no uncertainties."""
+        if not self.physical or len(self.sigmas) != len(self.residuals):
+            return math.inf
+        return math.fsum((r / s) ** 2 for r, s in zip(self.residuals, self.sigmas, strict=True))
 
     @classmethod
     def not_physical(cls, violation: float, reason: str) -> Evaluation:
@@ -141,6 +157,7 @@ class Evaluation:
             "time_limit": self.time_limit_reached,
             "residuals": list(self.residuals),
             "moved": None if self.moved is None else list(self.moved),
+            "sigmas": list(self.sigmas),
         }
 
     @classmethod
@@ -156,6 +173,7 @@ class Evaluation:
             bool(data["time_limit"]),
             float(data["objective"]) if physical else math.inf,
             None if moved is None else tuple(float(x) for x in moved),
+            tuple(float(x) for x in data["sigmas"]),
         )
 
 

@@ -4,17 +4,24 @@ gene vector to the physical pre-impact state (paper section 3).
 A candidate is anchored at the collision place through the collided parts, so every gene
 vector within the bounds describes two vehicles in contact. Quantities that the analyst
 does not search are fixed: bounds with low == high, or the defaults below.
+
+Besides the pre-impact state and the impact coefficients (:meth:`GeneSpace.decode`), a
+gene vector may give the forward model's uncertain inputs, the road's friction ``mu`` and
+each vehicle's ``mass_kg`` (:meth:`GeneSpace.inputs`, a :class:`pymrecon.forward.Inputs`;
+None when they are the scenario's own, so that the forward model takes its usual path).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
 
 from pymrecon.errors import InputError
+from pymrecon.forward import Inputs
 from pymrecon.model.quantities import QUANTITIES, gene_field, quantity_of, unit_of
 from pymrecon.model.scenario import (
     STIFFNESS_GENES,
@@ -28,6 +35,10 @@ from pymrecon.model.scenario import (
 
 #: Genes of the primary pair that are optional, in their place in a gene vector.
 _PAIR_MOTION = ("sideslip_deg", "yaw_rate_degps")
+#: The genes of the forward model's inputs (pymrecon.forward.Inputs): the case's friction,
+#: and each vehicle's mass ("A.mass_kg").
+MU_GENE = "mu"
+MASS_GENE = "mass_kg"
 
 
 def scenario_genes(scenario: Scenario) -> tuple[list[str], list[str]]:
@@ -50,6 +61,7 @@ def scenario_genes(scenario: Scenario) -> tuple[list[str], list[str]]:
         [f"{k}.{g}" for k in pair for g in _PAIR_MOTION]
         + genes("case", ("",), False)
         + [f"{k}.{g}" for k in pair for g in STIFFNESS_GENES]
+        + genes("pair", pair, False, skip=(*_PAIR_MOTION, *STIFFNESS_GENES))
     )
     required += genes("other", others, True)
     optional += genes("other", others, False)
@@ -79,6 +91,11 @@ class GeneSpace:
     perimeters_m: dict[str, float]  #: outline perimeter of each vehicle, for part genes
     pair: tuple[str, str] = ("A", "B")  #: the vehicles of the primary impact
     others: tuple[str, ...] = ()  #: every other vehicle
+    #: Every vehicle, in the scenario's order (that of Inputs.mass_kg; empty: pair, others).
+    vehicles: tuple[str, ...] = ()
+    #: The scenario's own inputs (its scene's mu, its vehicles' masses): a candidate whose
+    #: inputs are these has none (:meth:`inputs`). None: never any.
+    own_inputs: Inputs | None = None
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> GeneSpace:
@@ -92,10 +109,7 @@ class GeneSpace:
                     "is required for a reconstruction (give [low, high], or [v, v] to fix it)",
                     where,
                 )
-        defaults: dict[str, float] = {
-            "restitution": scenario.impact.restitution,
-            "impulse_ratio": scenario.impact.impulse_ratio,
-        }
+        defaults = _defaults(scenario)
         for key, crush in zip(scenario.pair, scenario.crush or (), strict=False):
             for gene in STIFFNESS_GENES:
                 name = f"{key}.{gene}"
@@ -122,7 +136,16 @@ class GeneSpace:
         perimeters = {
             k: v.perimeter_m for k, v in zip(scenario.pair, scenario.pair_vehicles, strict=True)
         }
-        return cls(tuple(genes), fixed, scenario.impact, perimeters, scenario.pair, scenario.others)
+        return cls(
+            tuple(genes),
+            fixed,
+            scenario.impact,
+            perimeters,
+            scenario.pair,
+            scenario.others,
+            scenario.names,
+            Inputs.of(scenario),
+        )
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -174,12 +197,44 @@ class GeneSpace:
         )
         return pre, impact
 
+    @property
+    def vehicle_names(self) -> tuple[str, ...]:
+        """Every vehicle, in the scenario's order (the order of Inputs.mass_kg)."""
+        return self.vehicles or (*self.pair, *self.others)
+
+    @cached_property
+    def searches_inputs(self) -> bool:
+        """Whether a candidate's forward model inputs (mu, masses) may differ from the
+        scenario's own: one of them is a gene, or fixed by its bounds at another value."""
+        if self.own_inputs is None:
+            return False
+        names = {MU_GENE, *(f"{k}.{MASS_GENE}" for k in self.vehicle_names)}
+        if any(g.name in names for g in self.genes):
+            return True
+        return self._inputs_of(self.fixed) != self.own_inputs
+
+    def _inputs_of(self, v: dict[str, float]) -> Inputs:
+        return Inputs(
+            mu=v[MU_GENE], mass_kg=tuple(v[f"{k}.{MASS_GENE}"] for k in self.vehicle_names)
+        )
+
+    def inputs(self, vector: NDArray[np.float64] | list[float]) -> Inputs | None:
+        """The forward model's inputs of a gene vector: its road friction ``mu`` and each
+        vehicle's mass (in the scenario's order); None when neither is searched (nor fixed
+        at another value than the scenario's own), so the forward model takes the
+        scenario's scene and vehicles as they are."""
+        if not self.searches_inputs:
+            return None
+        return self._inputs_of(self.values(vector))
+
     def encode(
         self, pre: PreImpact, impact: ImpactModel, others: dict[str, float] | None = None
     ) -> NDArray[np.float64]:
         """The gene vector of a physical state (the inverse of :meth:`decode`); ``others``
-        gives genes that are not part of it (crush stiffness), by name."""
-        v = physical_values(pre, impact, self.pair) | (others or {})
+        gives genes that are not part of it (crush stiffness; mu and masses: default, the
+        scenario's own, when that is within their bounds), by name."""
+        own = {} if self.own_inputs is None else input_values(self.own_inputs, self.vehicle_names)
+        v = own | physical_values(pre, impact, self.pair) | (others or {})
         out = []
         for gene in self.genes:
             if gene.name not in v:
@@ -259,6 +314,31 @@ def physical_values(
         out[f"{key}.x_m"], out[f"{key}.y_m"] = map(float, free.position_m)
         for g in ("heading_deg", "speed_kmh", "sideslip_deg", "yaw_rate_degps"):
             out[f"{key}.{g}"] = float(getattr(free, g))
+    return out
+
+
+def input_values(inputs: Inputs, names: tuple[str, ...]) -> dict[str, float]:
+    """The genes of the forward model's inputs, by gene name ("mu", "A.mass_kg"), of the
+    vehicles ``names`` (in the order of ``inputs.mass_kg``)."""
+    out = {MU_GENE: float(inputs.mu)}
+    for key, mass in zip(names, inputs.mass_kg, strict=True):
+        out[f"{key}.{MASS_GENE}"] = float(mass)
+    return out
+
+
+def _defaults(scenario: Scenario) -> dict[str, float]:
+    """The value of each quantity not searched whose default is not 0, by gene name (the
+    declaration's Default): the [impact] value, the [scene] value, each vehicle's own.
+    Crush stiffness, which may be unknown, is the caller's."""
+    out: dict[str, float] = {}
+    for q in QUANTITIES:
+        if q.default == "impact":
+            out[q.name] = float(getattr(scenario.impact, q.name))
+        elif q.default == "scene":
+            out[q.name] = float(getattr(scenario.scene, q.name))
+        elif q.default == "vehicle":
+            for key, vehicle in zip(scenario.names, scenario.vehicles, strict=True):
+                out[f"{key}.{q.name}"] = float(getattr(vehicle, q.name))
     return out
 
 

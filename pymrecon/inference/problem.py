@@ -21,13 +21,23 @@ from numpy.typing import NDArray
 
 from pymrecon.core.impact import ImpactStatus
 from pymrecon.errors import InputError
-from pymrecon.forward import ForwardResult, run_forward, run_many
+from pymrecon.forward import (
+    CandidateRest,
+    ForwardResult,
+    candidate_pairs,
+    run_forward,
+    run_many,
+)
 from pymrecon.inference.evaluation import Evaluation, Objective, PaperFitness, residual_names
 from pymrecon.inference.genes import GeneSpace
 from pymrecon.inference.placement import Placement
 from pymrecon.model.scenario import RestEvidence, Scenario
 from pymrecon.physics.crash import Crash, collide_many
 from pymrecon.physics.severity import VehicleCrush, crush_of
+
+#: The smallest uncertainty of a crush mismatch (kJ, kN): a profile of zero depths on a
+#: structure of no stiffness would otherwise claim an exact measurement.
+MIN_CRUSH_SIGMA = 1e-6
 
 
 def infeasibility(crash: Crash) -> float:
@@ -102,11 +112,23 @@ class ReconstructionProblem:
         """The measured rest markers (N vehicles, 2 markers, 2), m."""
         return np.array([e.points() for e in self.evidence], dtype=float)
 
+    @cached_property
+    def marker_sigmas_mm(self) -> tuple[float, ...]:
+        """The uncertainty of each measured marker (each coordinate), mm, in the order of
+        the marker residuals."""
+        return tuple(1000.0 * s for e in self.evidence for s in e.sigmas_m())
+
+    @cached_property
+    def observations(self) -> int:
+        """How many numbers the evidence holds: two coordinates per marker point, and one
+        per crush mismatch."""
+        return 2 * len(self.marker_sigmas_mm) + (2 if self.scenario.crush is not None else 0)
+
     # -- one candidate -----------------------------------------------------------------
 
     def forward(self, vector: Sequence[float]) -> ForwardResult:
         pre, impact = self.space.decode(vector)
-        return run_forward(self.scenario, pre, impact)
+        return run_forward(self.scenario, pre, impact, inputs=self.space.inputs(vector))
 
     def evaluation_of(self, result: ForwardResult, vector: Sequence[float]) -> Evaluation:
         """The evaluation of a candidate's forward result."""
@@ -143,11 +165,23 @@ class ReconstructionProblem:
         """(energy mismatch kJ, force mismatch kN): the energy the impact dissipates minus
         the crush energy of both vehicles, and the first vehicle's peak crush force minus
         the second's; None without crush evidence."""
+        terms = self._crush_terms(crash, vector)
+        return None if terms is None else terms[0]
+
+    def _crush_terms(
+        self, crash: Crash, vector: Sequence[float]
+    ) -> tuple[tuple[float, float], tuple[float, float]] | None:
+        """The crush residuals and their uncertainties (kJ, kN) from the depths' sigma."""
         both = self.crush(vector, crash)
         if both is None:
             return None
         mismatch_j = crash.energy_dissipated_j - sum(v.energy_j for v in both)
-        return mismatch_j / 1000.0, (both[0].peak_force_n - both[1].peak_force_n) / 1000.0
+        residuals = mismatch_j / 1000.0, (both[0].peak_force_n - both[1].peak_force_n) / 1000.0
+        sigmas = (
+            max(math.hypot(*(v.energy_sigma_j for v in both)) / 1000.0, MIN_CRUSH_SIGMA),
+            max(math.hypot(*(v.peak_force_sigma_n for v in both)) / 1000.0, MIN_CRUSH_SIGMA),
+        )
+        return residuals, sigmas
 
     def energy_term_mm(self, crash: Crash, vector: Sequence[float]) -> float:
         """The crush evidence in mm, as the paper's fitness weighs it (0 without crush
@@ -166,11 +200,13 @@ class ReconstructionProblem:
         moved: Sequence[float] | None = None,
     ) -> Evaluation:
         residuals = self.marker_distances_mm(markers).ravel().tolist()
-        crush = self.crush_residuals(crash, vector)
+        sigmas = list(self.marker_sigmas_mm)
+        crush = self._crush_terms(crash, vector)
         if crush is not None:
-            residuals += crush
+            residuals += crush[0]
+            sigmas += crush[1]
         return Evaluation.physical_rest(
-            self.residual_names, residuals, self.objective, time_limit_reached, moved
+            self.residual_names, residuals, self.objective, time_limit_reached, moved, sigmas
         )
 
     # -- many candidates ---------------------------------------------------------------
@@ -180,13 +216,26 @@ class ReconstructionProblem:
         simulated)."""
         decoded = [self.space.decode(v) for v in vectors]
         crashes = collide_many(
-            self.scenario.pair_vehicles, [pre for pre, _ in decoded], [imp for _, imp in decoded]
+            self.scenario.pair_vehicles,
+            [pre for pre, _ in decoded],
+            [imp for _, imp in decoded],
+            candidate_pairs(self.scenario, [self.space.inputs(v) for v in vectors]),
         )
         return [c.feasible for c in crashes]
 
     def feasible(self, vector: Sequence[float]) -> bool:
         """Whether one candidate's impact is physical."""
         return self.feasible_many([vector])[0]
+
+    def rests_many(self, vectors: Sequence[Sequence[float]]) -> list[CandidateRest]:
+        """Where each candidate's vehicles came to rest, simulated together (run_many)."""
+        decoded = [self.space.decode(v) for v in vectors]
+        return run_many(
+            self.scenario,
+            [pre for pre, _ in decoded],
+            [imp for _, imp in decoded],
+            [self.space.inputs(v) for v in vectors],
+        )
 
     def evaluate_many(
         self, vectors: Sequence[Sequence[float]], placed: bool = False
@@ -200,8 +249,7 @@ class ReconstructionProblem:
         rest positions fit the evidence best (see :mod:`pymrecon.inference.placement`; no
         further simulation), evaluated there, and its record's ``moved`` holds the moved
         gene vector."""
-        decoded = [self.space.decode(v) for v in vectors]
-        rests = run_many(self.scenario, [pre for pre, _ in decoded], [imp for _, imp in decoded])
+        rests = self.rests_many(vectors)
         out = [
             Evaluation.not_physical(infeasibility(r.crash), r.crash.reason)
             if r.markers_m is None
@@ -222,3 +270,24 @@ class ReconstructionProblem:
                 markers, rest.time_limit_reached, rest.crash, vector, vector if place else None
             )
         return out  # type: ignore[return-value]
+
+    # -- the residuals as a vector, for sensitivities --------------------------------------
+
+    def whitened_many(self, vectors: Sequence[Sequence[float]]) -> NDArray[np.float64]:
+        """Each candidate's signed residuals in units of their uncertainty (k, observations):
+        each marker's x and y offset from its measured rest position over its sigma, then the
+        crush mismatches over theirs; a row of NaN for a candidate that is not physical or
+        still moving at the time limit. Its sum of squares is the record's chi2; unlike the
+        marker distances it is smooth through a perfect fit (sensitivities are taken of it)."""
+        rests = self.rests_many(vectors)
+        sigma = np.repeat(np.array(self.marker_sigmas_mm), 2)
+        out = np.full((len(vectors), self.observations), np.nan)
+        for i, (rest, vector) in enumerate(zip(rests, vectors, strict=True)):
+            if rest.markers_m is None or rest.time_limit_reached:
+                continue
+            offsets = 1000.0 * (rest.markers_m - self._measured_m).ravel() / sigma
+            crush = self._crush_terms(rest.crash, vector)
+            if crush is not None:
+                offsets = np.concatenate([offsets, np.divide(crush[0], crush[1])])
+            out[i] = offsets
+        return out

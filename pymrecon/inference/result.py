@@ -3,12 +3,13 @@ are pymrecon.plot; :class:`pymrecon.reconstruction.Reconstruction` adds both as 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
-from pymrecon.forward import ForwardResult, never_parted_warning
+from pymrecon.forward import ForwardResult, Inputs, candidate_model, never_parted_warning
 from pymrecon.inference.evaluation import Evaluation
 from pymrecon.inference.genes import GeneSpace, genes_at_bounds, truth_outside_bounds
+from pymrecon.inference.uncertainty import Uncertainty
 from pymrecon.model.quantities import unit_of
 from pymrecon.model.scenario import ImpactModel, Scenario
 from pymrecon.model.settings import SearchSettings
@@ -24,6 +25,8 @@ class Solution:
     impact: ImpactModel
     forward: ForwardResult
     evaluation: Evaluation
+    #: Its road friction and masses where they are searched (None: the scenario's own).
+    inputs: Inputs | None = None
 
     @property
     def fitness_mm(self) -> float:
@@ -58,6 +61,10 @@ class ReconstructionResult:
     wall_time_s: float
     workers: int
     feasibility_checks: int = 0  #: analytic impact checks of the GA's repair (not evaluations)
+    #: The posterior (intervals, diagnostics, warnings); None when it was not sampled.
+    uncertainty: Uncertainty | None = None
+    #: The speed limits (km/h by vehicle name) whose probability of being exceeded is asked.
+    speed_limits: dict[str, float] = field(default_factory=dict)
 
     @property
     def converged(self) -> bool:
@@ -110,6 +117,20 @@ class ReconstructionResult:
                 )
             )
         out += truth_outside_bounds(self.scenario, self.space)
+        if self.uncertainty is not None:
+            out += list(self.uncertainty.warnings)
+        elif self.settings.posterior and "posterior: interrupted" in self.stop_reason:
+            out.append(
+                "the posterior sampling was interrupted: no interval is reported; resume the "
+                "run to finish it"
+            )
+        elif self.settings.posterior and "interrupted" in self.stop_reason:
+            out.append("the posterior was not sampled (the search was interrupted): no interval")
+        elif self.settings.posterior:
+            out.append(
+                "the posterior was not sampled: no candidate came to rest, so no interval is "
+                "reported"
+            )
         if self.settings.placement and self.space.others:
             out.append(
                 f"placement was asked for but does not apply: {', '.join(self.space.others)} "
@@ -120,5 +141,9 @@ class ReconstructionResult:
 
 
 def scenario_with_solution(scenario: Scenario, solution: Solution) -> Scenario:
-    """The scenario with a solution's impact coefficients (for reporting it)."""
-    return replace(scenario, impact=solution.impact)
+    """The scenario with a solution's impact coefficients, and its road friction and masses
+    where they were searched (for reporting and drawing it)."""
+    if solution.inputs is None:
+        return replace(scenario, impact=solution.impact)
+    scene, vehicles, _ = candidate_model(scenario, solution.inputs)
+    return replace(scenario, impact=solution.impact, scene=scene, vehicles=vehicles)

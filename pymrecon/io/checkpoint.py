@@ -17,6 +17,7 @@ row so far and the refinement's ``state_dict``.
 
 from __future__ import annotations
 
+import base64
 import dataclasses
 import hashlib
 import json
@@ -43,19 +44,30 @@ from pymrecon.inference.evaluation import (
 from pymrecon.inference.genes import GeneSpace
 from pymrecon.io.atomic import write_text_atomic
 from pymrecon.model.scenario import Scenario
+from pymrecon.model.settings import SearchSettings
 
 FORMAT = "pymrecon-checkpoint"
 #: 3: candidates carry evaluation records and ranks (objective, violation, time limit)
 #: instead of penalised fitness values; 2 (a fingerprint table) and 1 (one hash) held
 #: those, which cannot be turned into ranks exactly: they are refused, saying so.
-VERSION = 3
+#: 4: evaluation records carry the measurement uncertainty of each residual ("sigmas"),
+#: and a run may be in its posterior phase; 3 held records without them: refused.
+VERSION = 4
 CHECKPOINT_NAME = "checkpoint.json"
 
 _MISSING = object()
 #: Larger values are no objective (mm) of a run, and would overflow the population's mean.
 _FITNESS_MAX = 1e100
 #: Keys of an evaluation record in the cache (pymrecon.inference.evaluation.to_json).
-_EVALUATION_KEYS = ("objective", "violation", "reason", "time_limit", "residuals", "moved")
+_EVALUATION_KEYS = (
+    "objective",
+    "violation",
+    "reason",
+    "time_limit",
+    "residuals",
+    "moved",
+    "sigmas",
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,6 +133,9 @@ def read_checkpoint(path: str | Path, fingerprint_: Fingerprint) -> dict[str, An
             ": it holds penalised fitness values, which this version does not resume; "
             "start in a new DIR"
             if type(version) is int and version in (1, 2)
+            else ": its evaluations lack the measurement uncertainties this version weighs "
+            "the evidence by; start in a new DIR"
+            if version == 3
             else ""
         )
         raise InputError(
@@ -294,8 +309,10 @@ class _State:
             self.ga(_dict(state.get("ga"), "ga"))
         elif phase == "refine":
             self.refine(state)
+        elif phase == "posterior":
+            self.posterior(state)
         else:
-            _fail("phase", f'is {_show(phase)}, not "ga" or "refine"')
+            _fail("phase", f'is {_show(phase)}, not "ga", "refine" or "posterior"')
 
     # -- rows of gene vectors and their ranks ------------------------------------------
 
@@ -491,17 +508,59 @@ class _State:
         if not isinstance(reason, str):
             _fail(f"{where}.reason", "is missing or not a string")
         residuals = _list(record["residuals"], f"{where}.residuals")
+        sigmas = _list(record["sigmas"], f"{where}.sigmas")
         moved = record["moved"]
         if rank[0] == NOT_PHYSICAL:
-            if not reason or reason == TIME_LIMIT or residuals or moved is not None:
-                _fail(where, "is not physical, but has no reason, or residuals, or moved genes")
+            if not reason or reason == TIME_LIMIT or residuals or sigmas or moved is not None:
+                _fail(
+                    where,
+                    "is not physical, but has no reason, or residuals, sigmas or moved genes",
+                )
             return False
         if reason != (TIME_LIMIT if rank[0] == STILL_MOVING else ""):
             _fail(f"{where}.reason", f"is {_show(reason)}, not that of a physical candidate")
         _array(residuals, f"{where}.residuals", (len(self.residuals),))
+        if np.any(_array(sigmas, f"{where}.sigmas", (len(self.residuals),)) <= 0):
+            _fail(f"{where}.sigmas", "must all be > 0")
         if moved is not None:
             self.genes(_list(moved, f"{where}.moved", self.n), f"{where}.moved")
         return True
+
+    # -- the posterior's state ---------------------------------------------------------
+
+    def posterior(self, state: dict[str, Any]) -> None:
+        s = self.settings
+        if not s.get("posterior", False):
+            _fail("phase", 'is "posterior", but the settings switch the posterior off')
+        ga = _dict(state.get("ga"), "ga")
+        self.hall_of_fame(ga, "ga")
+        self.ga_logbook(ga, "ga", "generations")
+        found = _dict(state.get("search"), "search")
+        for key in _SEARCH_KEYS:
+            if key not in found:
+                _fail(f"search.{key}", "is missing")
+        for key in found:
+            if key not in _SEARCH_KEYS:
+                _fail("search", f"has {_show(key)}, which a finished search has not")
+        rows = _list(found["logbook"], "search.logbook")
+        for i, row in enumerate(rows):
+            _dict(row, f"search.logbook[{i}]")
+        vectors = _list(found["vectors"], "search.vectors")
+        if not vectors:
+            _fail("search.vectors", "is empty: the search found no candidate")
+        for i, v in enumerate(vectors):
+            self.genes(_list(v, f"search.vectors[{i}]", self.n), f"search.vectors[{i}]")
+        _int(found["evaluations"], "search.evaluations", 1)
+        reason = found["stop_reason"]
+        if not isinstance(reason, str) or "interrupted" in reason:
+            _fail("search.stop_reason", f"is {_show(reason)}, not that of a finished search")
+        _check_posterior(
+            _dict(state.get("posterior"), "posterior"),
+            SearchSettings(**s).walkers_for(self.n),
+            self.n,
+            s["posterior_modes"],
+            s["posterior_evaluations"],
+        )
 
     # -- the refinement's state --------------------------------------------------------
 
@@ -612,6 +671,94 @@ class _State:
 
 #: What a refinement's state holds (CMAESRefinement.state_dict; its logbook rows are the
 #: state's "logbook").
+_POSTERIOR_KEYS = (
+    "coords",
+    "log_prob",
+    "chain",
+    "log_probs",
+    "accepted",
+    "evaluations",
+    "start_round",
+    "trace",
+    "stop_reason",
+    "converged",
+    "random",
+    "step",
+    "elapsed_s",
+)
+_SEARCH_KEYS = ("logbook", "vectors", "evaluations", "stop_reason")
+
+
+def _packed(value: Any, where: str, per: int) -> np.ndarray:
+    """An array written by the sampler's state_dict (base64 of little-endian float64),
+    of a length that is a whole multiple of ``per``."""
+    if not isinstance(value, str):
+        _fail(where, "is missing or not a string")
+    try:
+        raw = base64.b64decode(value.encode("ascii"), validate=True)
+    except (ValueError, UnicodeEncodeError):
+        _fail(where, "is not base64")
+    if len(raw) % (8 * per):
+        _fail(where, f"holds {len(raw) // 8} numbers, not a multiple of {per}")
+    return np.frombuffer(raw, dtype="<f8")
+
+
+def _check_posterior(
+    state: dict[str, Any], walkers: int, genes: int, most_ensembles: int, budget: int
+) -> None:
+    """The posterior sampler's state (pymrecon.algorithms.sampler.EnsembleSampler)."""
+    for key in state:
+        if key not in _POSTERIOR_KEYS:
+            _fail("posterior", f"has {_show(key)}, which the sampler's state has not")
+    for key in _POSTERIOR_KEYS:
+        if key not in state:
+            _fail(f"posterior.{key}", "is missing")
+    coords = _packed(state["coords"], "posterior.coords", walkers * genes)
+    ensembles = len(coords) // (walkers * genes)
+    if not 1 <= ensembles <= most_ensembles:
+        _fail("posterior.coords", f"holds {ensembles} ensembles, not 1 to {most_ensembles}")
+    if not np.all(np.isfinite(coords)):
+        _fail("posterior.coords", "holds a number that is not finite")
+    log_prob = _packed(state["log_prob"], "posterior.log_prob", ensembles * walkers)
+    if len(log_prob) != ensembles * walkers or np.any(np.isposinf(log_prob)):
+        _fail("posterior.log_prob", f"must hold {ensembles * walkers} values below +inf")
+    chain = _packed(state["chain"], "posterior.chain", ensembles * walkers * genes)
+    steps = len(chain) // (ensembles * walkers * genes)
+    if not np.all(np.isfinite(chain)):
+        _fail("posterior.chain", "holds a number that is not finite")
+    log_probs = _packed(state["log_probs"], "posterior.log_probs", ensembles * walkers)
+    if len(log_probs) != steps * ensembles * walkers:
+        _fail("posterior.log_probs", f"does not hold one value per walker of {steps} steps")
+    accepted = _array(state["accepted"], "posterior.accepted", (ensembles, walkers))
+    if np.any(accepted < 0) or np.any(accepted > steps) or np.any(accepted % 1):
+        _fail("posterior.accepted", f"must be whole numbers within [0, {steps}]")
+    _int(state["evaluations"], "posterior.evaluations", 0, budget)
+    _int(state["start_round"], "posterior.start_round", 0, 100)
+    for i, row in enumerate(_list(state["trace"], "posterior.trace")):
+        _dict(row, f"posterior.trace[{i}]")
+    if state["stop_reason"] not in ("", "converged", "evaluation budget"):
+        _fail("posterior.stop_reason", f"is {_show(state['stop_reason'])}")
+    if type(state["converged"]) is not bool:
+        _fail("posterior.converged", "is missing or not true/false")
+    kind, words, pos, has_gauss, gauss = _list(state["random"], "posterior.random", 5)
+    if kind != "MT19937":
+        _fail("posterior.random[0]", f"is {_show(kind)}, not MT19937")
+    _mt_words(words, "posterior.random[1]", 624)
+    _int(pos, "posterior.random[2]", 0, 624)
+    _int(has_gauss, "posterior.random[3]", 0, 1)
+    _number(gauss, "posterior.random[4]")
+    step = state["step"]
+    if step is not None:
+        step = _dict(step, "posterior.step")
+        nsplits = _int(step.get("nsplits", _MISSING), "posterior.step.nsplits", 2, walkers)
+        _int(step.get("move", _MISSING), "posterior.step.move", 0, 1)
+        _int(step.get("next", _MISSING), "posterior.step.next", 1, nsplits - 1)
+        inds = _array(step.get("inds", _MISSING), "posterior.step.inds", (ensembles, walkers))
+        if np.any((inds < 0) | (inds >= nsplits) | (inds % 1 != 0)):
+            _fail("posterior.step.inds", f"must be sub-ensembles 0 to {nsplits - 1}")
+    _number(state["elapsed_s"], "posterior.elapsed_s", 0.0)
+
+
 _REFINE_KEYS = ("strategy", "np_random", "best_vector", "best", "evaluations", "gen", "elapsed_s")
 
 

@@ -17,6 +17,7 @@ from pymrecon.errors import InputError
 from pymrecon.inference.evaluation import Evaluation
 from pymrecon.inference.genes import physical_values
 from pymrecon.inference.result import ReconstructionResult, Solution, scenario_with_solution
+from pymrecon.inference.uncertainty import Uncertainty
 from pymrecon.io import jsontext
 from pymrecon.io.atomic import write_bytes_atomic, write_text_atomic
 from pymrecon.io.export import forward_to_dict
@@ -28,6 +29,8 @@ from pymrecon.units import wrap_deg
 EXECUTION_KEY = "execution"
 #: The scenario file as the run read it, kept beside the results.
 SCENARIO_COPY = "scenario.toml"
+#: The posterior samples.
+POSTERIOR_CSV = "posterior.csv"
 
 
 def _versions() -> dict[str, str]:
@@ -145,10 +148,58 @@ def result_to_dict(result: ReconstructionResult) -> dict[str, Any]:
     out["converged"] = result.converged
     out["genes_at_bounds"] = result.genes_at_bounds
     out["warnings"] = result.warnings()
+    if result.uncertainty is not None:
+        out["uncertainty"] = uncertainty_to_dict(result.uncertainty)
+        out[EXECUTION_KEY]["posterior_wall_time_s"] = round(result.uncertainty.wall_time_s, 3)
+    elif result.settings.posterior:
+        out["uncertainty"] = None
     error = truth_error(result)
     if error is not None:
         out["truth_error"] = error
     return out
+
+
+def _rounded(value: Any, digits: int = 6) -> Any:
+    if isinstance(value, float):
+        return round(value, digits)
+    if isinstance(value, dict):
+        return {k: _rounded(v, digits) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_rounded(v, digits) for v in value]
+    return value
+
+
+def uncertainty_to_dict(u: Uncertainty) -> dict[str, Any]:
+    """result.json's ``uncertainty``: ``intervals`` ("A.speed_kmh": {"p05", "p50", "p95",
+    "unit"}, for every gene and derived quantity; empty when the sampler did not converge),
+    ``probabilities`` ("A.speed_kmh>50": 0.93), ``diagnostics``, ``identifiability``,
+    ``warnings``, the ``noise`` the likelihood assumed, and ``converged``."""
+    return {
+        "converged": u.converged,
+        "intervals": _rounded(u.intervals),
+        "probabilities": _rounded(u.probabilities, 4),
+        "diagnostics": _rounded(u.diagnostics),
+        "identifiability": _rounded(u.identifiability),
+        "warnings": list(u.warnings),
+        "noise": _rounded(u.noise),
+        "samples_file": POSTERIOR_CSV,
+    }
+
+
+def posterior_csv(u: Uncertainty) -> str:
+    """The posterior samples, one a row, in physical units (angles wrapped to
+    (-180, 180]), with the mode each belongs to."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow([*u.names, "mode"])
+    degrees = [i for i, n in enumerate(u.names) if n.endswith("_deg")]
+    for row, mode in zip(u.samples, u.mode, strict=True):
+        values = [round(float(v), 6) if v == v else "" for v in row]
+        for i in degrees:
+            if values[i] != "":
+                values[i] = round(wrap_deg(float(values[i])), 6)
+        writer.writerow([*values, int(mode)])
+    return buf.getvalue()
 
 
 def logbook_csv(logbook: tuple[dict[str, Any], ...]) -> str:
@@ -195,6 +246,8 @@ def write_results(result: ReconstructionResult, directory: str | Path) -> list[P
         "logbook.json": jsontext.dumps(logbook, indent=2) + "\n",
         "hall_of_fame.json": jsontext.dumps(hall, indent=2) + "\n",
     }
+    if result.uncertainty is not None:
+        files[POSTERIOR_CSV] = posterior_csv(result.uncertainty)
     bad = jsontext.non_finite_path(data)
     if bad is not None:  # written as null, and said so: never a silent gap
         data["warnings"].append(f"{bad} is not a finite number: written as null")

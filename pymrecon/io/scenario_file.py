@@ -23,10 +23,13 @@ from pymrecon.errors import InputError
 from pymrecon.io.atomic import write_text_atomic
 from pymrecon.model.scenario import (
     ANGLE_MAX_DEG,
+    CRUSH_SIGMA_M,
     FREE_GENES,
     GLOBAL_GENES,
     MAX_VEHICLES,
+    REST_SIGMA_M,
     SEARCH_SETTINGS,
+    SIGMA_RANGE_M,
     VEHICLE_GENES,
     Bound,
     CrushEvidence,
@@ -40,6 +43,7 @@ from pymrecon.model.scenario import (
     SimulationSettings,
     VehicleState,
     check_name,
+    check_sigma,
 )
 from pymrecon.model.vehicle import Vehicle, check_range
 from pymrecon.units import deg_to_rad
@@ -425,12 +429,15 @@ def _pre_impact(t: _Table, vehicles: dict[str, Vehicle], pair: tuple[str, ...]) 
 
 
 def _evidence(t: _Table, vehicles: dict[str, Vehicle]) -> dict[str, RestEvidence]:
-    t.expect("source", vehicles=tuple(vehicles))
+    t.expect("source", "sigma_m", vehicles=tuple(vehicles))
     t.text("source", "")  # provenance of the measurements, for the record
+    sigma = _sigma(t, "sigma_m", REST_SIGMA_M)  # every point's, unless its own is given
     out = {}
     for key, vehicle in vehicles.items():
         ev = _sub(t, key)
-        ev.expect("front_m", "rear_m", "rest_pose")
+        ev.expect("front_m", "rear_m", "rest_pose", "sigma_m", "front_sigma_m", "rear_sigma_m")
+        both = _sigma(ev, "sigma_m", sigma)
+        sigmas = {k: _sigma(ev, k, both) for k in ("front_sigma_m", "rear_sigma_m")}
         if ev.has("rest_pose"):
             if ev.has("front_m") or ev.has("rear_m"):
                 raise ev.error("rest_pose", "give rest_pose or front_m and rear_m, not both")
@@ -449,7 +456,7 @@ def _evidence(t: _Table, vehicles: dict[str, Vehicle]) -> dict[str, RestEvidence
         else:
             kwargs = {"front_m": ev.point("front_m"), "rear_m": ev.point("rear_m")}
         ev.finish()
-        out[key] = _build(RestEvidence, ev, kwargs)
+        out[key] = _build(RestEvidence, ev, kwargs | sigmas)
     t.finish()
     return out
 
@@ -457,7 +464,8 @@ def _evidence(t: _Table, vehicles: dict[str, Vehicle]) -> dict[str, RestEvidence
 def _crush(
     t: _Table, pair: tuple[str, ...]
 ) -> tuple[tuple[CrushEvidence, CrushEvidence], float, float]:
-    t.expect("weight_mm_per_kj", "force_weight_mm_per_kn", vehicles=pair)
+    t.expect("weight_mm_per_kj", "force_weight_mm_per_kn", "depth_sigma_m", vehicles=pair)
+    depth_sigma = _sigma(t, "depth_sigma_m", CRUSH_SIGMA_M)
     weights = []
     for key, default in (("weight_mm_per_kj", 100.0), ("force_weight_mm_per_kn", 0.0)):
         weights.append(t.number(key, default))
@@ -466,7 +474,9 @@ def _crush(
     out = []
     for key in pair:
         c = _sub(t, key)
-        c.expect("depths_m", "width_m", "face", "stiffness_a_npm", "stiffness_b_npm2")
+        c.expect(
+            "depths_m", "width_m", "face", "stiffness_a_npm", "stiffness_b_npm2", "depth_sigma_m"
+        )
         depths = c.raw("depths_m")
         if not isinstance(depths, list):
             raise c.error(
@@ -476,6 +486,7 @@ def _crush(
             "depths_m": tuple(c._number("depths_m", v) for v in depths),
             "width_m": c.number("width_m"),
             "face": _face(c),
+            "depth_sigma_m": _sigma(c, "depth_sigma_m", depth_sigma),
         }
         for k in ("stiffness_a_npm", "stiffness_b_npm2"):
             if c.has(k):
@@ -484,6 +495,18 @@ def _crush(
         out.append(_build(CrushEvidence, c, kwargs))
     t.finish()
     return (out[0], out[1]), weights[0], weights[1]
+
+
+def _sigma(t: _Table, key: str, default: float) -> float:
+    """A measurement uncertainty (m): a number > 0 within SIGMA_RANGE_M, else ``default``."""
+    if not t.has(key):
+        return default
+    value = t.number(key)
+    try:
+        check_sigma(key, value, SIGMA_RANGE_M)
+    except InputError as exc:
+        raise t.error(key, exc.problem) from None
+    return value
 
 
 def _bound(t: _Table, key: str) -> Bound:
@@ -594,6 +617,9 @@ def write_evidence(
             doc.add("simulation", table)
     table = tomlkit.table()
     table.add("source", f"{SIMULATED_SOURCE} {__version__}{note}")
+    old = doc.get("evidence")
+    if isinstance(old, dict) and "sigma_m" in old:  # the analyst's stated uncertainty stays
+        table.add("sigma_m", old["sigma_m"])
     for key, ev in evidence.items():
         sub = tomlkit.table()
         sub.add("front_m", [round(v, 6) for v in ev.front_m])
@@ -655,6 +681,8 @@ def scenario_to_toml(scenario: Scenario) -> str:
             table = tomlkit.table()
             table.add("front_m", list(ev.front_m))
             table.add("rear_m", list(ev.rear_m))
+            table.add("front_sigma_m", ev.front_sigma_m)
+            table.add("rear_sigma_m", ev.rear_sigma_m)
             evidence.add(key, table)
         doc.add("evidence", evidence)
     if scenario.crush is not None:
@@ -666,6 +694,7 @@ def scenario_to_toml(scenario: Scenario) -> str:
             table.add("face", c.face)
             table.add("depths_m", list(c.depths_m))
             table.add("width_m", c.width_m)
+            table.add("depth_sigma_m", c.depth_sigma_m)
             for name in ("stiffness_a_npm", "stiffness_b_npm2"):
                 if getattr(c, name) is not None:
                     table.add(name, getattr(c, name))

@@ -15,6 +15,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from pymrecon.model.vehicle import MASS_RANGE_KG
+
 #: Physical limits (SI but for km/h and degrees, the units people read and write).
 PLACE_MAX_M = 1.0e5  #: |x|, |y| of places and positions (100 km)
 SPEED_MAX_KMH = 500.0  #: no road vehicle is faster
@@ -25,12 +27,17 @@ YAW_RATE_MAX_DEGPS = 720.0  #: two turns a second
 IMPULSE_RATIO_MAX = 10.0
 STIFFNESS_A_MAX_NPM = 1.0e6  #: CRASH3 A (cars: 2e4 to 8e4 N/m)
 STIFFNESS_B_MAX_NPM2 = 1.0e8  #: CRASH3 B (cars: 2e5 to 3e6 N/m^2)
+#: mu, the tyre-road friction coefficient: (0, this] (the same as
+#: pymrecon.model.scenario.FRICTION_MAX, which Scene checks; a test holds them equal)
+MU_MAX = 2.0
 
 #: Who has a quantity: the case ("collision_x_m"), each of the two vehicles of the primary
 #: impact ("A.speed_kmh"), each other vehicle ("van.x_m").
 Role = Literal["case", "pair", "other"]
-#: When a quantity is not searched: 0, or the [impact] value, or the [crush] value.
-Default = Literal["zero", "impact", "crush"]
+#: When a quantity is not searched: 0, or the [impact] value, or the [crush] value, or the
+#: [scene] value (the scenario's Scene field of that name), or the vehicle's own (its
+#: Vehicle field of that name).
+Default = Literal["zero", "impact", "crush", "scene", "vehicle"]
 #: How a value wraps: not at all, by a full turn (checked against its bounds as given), or
 #: round the vehicle's outline (collided parts: see pymrecon.core.outline).
 Wrap = Literal["none", "turn", "outline"]
@@ -129,6 +136,24 @@ QUANTITIES: tuple[Quantity, ...] = (
         ("pair",),
         default="crush",
         open_low=True,
+    ),
+    Quantity(
+        "mu",
+        "",
+        0.0,
+        MU_MAX,
+        "a tyre-road friction coefficient",
+        ("case",),
+        default="scene",
+        open_low=True,
+    ),
+    Quantity(
+        "mass_kg",
+        "kg",
+        *MASS_RANGE_KG,
+        "a vehicle mass",
+        ("pair", "other"),
+        default="vehicle",
     ),
 )
 

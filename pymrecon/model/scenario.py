@@ -52,6 +52,19 @@ REST_OVERLAP_TOLERANCE_M = 0.10
 UNMEASURED_CRUSH_M = 1.0
 #: A crush width may exceed the damaged face's length by at most this fraction.
 CRUSH_WIDTH_TOLERANCE = 0.01
+#: Measurement uncertainties (standard deviations, m) of evidence: from 0.1 mm (a laser
+#: scan) to 10 m (a guess); zero would claim an exact measurement.
+SIGMA_RANGE_M = (1.0e-4, 10.0)
+#: The default uncertainty of a measured rest point (each coordinate) and of a crush depth.
+REST_SIGMA_M = 0.05
+CRUSH_SIGMA_M = 0.02
+
+
+def check_sigma(name: str, value: float, limits: tuple[float, float]) -> None:
+    """A measurement uncertainty (a standard deviation): finite, > 0 and within ``limits``."""
+    check_finite(name, value, positive=True)
+    check_range(name, value, *limits, "m", "a measurement uncertainty")
+
 
 #: Gene quantities of the case, of each vehicle of the primary impact and of each other
 #: vehicle (the declaration: pymrecon.model.quantities).
@@ -279,19 +292,29 @@ class PreImpact:
 @dataclass(frozen=True)
 class RestEvidence:
     """Measured rest positions (m, global) of a vehicle's two marker points:
-    the centre of its front face and the centre of its rear face."""
+    the centre of its front face and the centre of its rear face, each with its measurement
+    uncertainty: the standard deviation (m) of each coordinate of the point (isotropic
+    Gaussian), default :data:`REST_SIGMA_M`."""
 
     front_m: tuple[float, float]
     rear_m: tuple[float, float]
+    front_sigma_m: float = REST_SIGMA_M
+    rear_sigma_m: float = REST_SIGMA_M
 
     def __post_init__(self) -> None:
         for name in ("front_m", "rear_m"):
             _set(self, name, _point(name, getattr(self, name)))
         if math.dist(self.front_m, self.rear_m) == 0:
             raise InputError("rear_m", "the two marker points coincide")
+        for name in ("front_sigma_m", "rear_sigma_m"):
+            check_sigma(name, getattr(self, name), SIGMA_RANGE_M)
 
     def points(self) -> tuple[tuple[float, float], tuple[float, float]]:
         return (self.front_m, self.rear_m)
+
+    def sigmas_m(self) -> tuple[float, float]:
+        """The uncertainty of the front and of the rear point (m, each coordinate)."""
+        return (self.front_sigma_m, self.rear_sigma_m)
 
 
 @dataclass(frozen=True)
@@ -445,8 +468,11 @@ class CrushEvidence:
     face: str
     stiffness_a_npm: float | None = None
     stiffness_b_npm2: float | None = None
+    #: Standard deviation of each measured depth, m.
+    depth_sigma_m: float = CRUSH_SIGMA_M
 
     def __post_init__(self) -> None:
+        check_sigma("depth_sigma_m", self.depth_sigma_m, SIGMA_RANGE_M)
         if not isinstance(self.depths_m, (tuple, list)) or len(self.depths_m) < 2:
             raise InputError("depths_m", "needs at least two crush depths")
         for value in self.depths_m:

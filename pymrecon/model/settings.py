@@ -42,6 +42,16 @@ class SearchSettings:
     refine_target_mm: float = 0.1  #: refinement stops below this fitness
     refine_sigma: float = 0.02  #: initial CMA-ES step, as a fraction of each gene's range
     refine_population: int = 40  #: CMA-ES samples per iteration (0: 2 x (4 + 3 ln n))
+    #: Sample the posterior after the search (pymrecon.algorithms.sampler): the intervals.
+    posterior: bool = True
+    #: Walkers of each ensemble (raised to twice the genes where that is more).
+    posterior_walkers: int = 48
+    #: The sampler's budget of simulated candidates; it stops sooner once converged.
+    posterior_evaluations: int = 200_000
+    #: The effective sample size every speed must reach before intervals are reported.
+    posterior_ess: int = 1000
+    #: The most basins of the search (distinct good candidates) sampled, one ensemble each.
+    posterior_modes: int = 3
 
     def __post_init__(self) -> None:
         checks = [
@@ -67,6 +77,10 @@ class SearchSettings:
                 self.refine_population in (0,) or self.refine_population >= 4,
                 "must be 0 (automatic) or at least 4",
             ),
+            ("posterior_walkers", 8 <= self.posterior_walkers <= 10_000, "must be 8 to 10000"),
+            ("posterior_evaluations", self.posterior_evaluations >= 1000, "must be >= 1000"),
+            ("posterior_ess", 10 <= self.posterior_ess <= 1_000_000, "must be 10 to 1e6"),
+            ("posterior_modes", 1 <= self.posterior_modes <= 10, "must be 1 to 10"),
             (
                 "refine_evaluations",
                 self.refine_evaluations == 0
@@ -84,6 +98,12 @@ class SearchSettings:
     @classmethod
     def names(cls) -> tuple[str, ...]:
         return tuple(f.name for f in fields(cls))
+
+    def walkers_for(self, genes: int) -> int:
+        """The walkers of each posterior ensemble for ``genes`` genes: posterior_walkers, but
+        at least 2 x genes + 2 (an ensemble move needs more walkers than dimensions), even."""
+        walkers = max(self.posterior_walkers, 2 * genes + 2)
+        return walkers + walkers % 2
 
     def updated(self, **overrides: Any) -> SearchSettings:
         return replace(self, **{k: v for k, v in overrides.items() if v is not None})

@@ -21,12 +21,15 @@ from pymrecon.inference.problem import ReconstructionProblem
 MAX_SPACE_CANDIDATES = 500
 
 
-def spaces_for(candidates: int, evaluation_spaces: int) -> int:
-    """How many Pymunk spaces a batch of ``candidates`` is split into."""
+def spaces_for(candidates: int, evaluation_spaces: int, least: int = 1) -> int:
+    """How many Pymunk spaces a batch of ``candidates`` is split into: ``evaluation_spaces``
+    (more for a large batch), fewer where a space would get fewer than ``least``
+    candidates (a space's fixed cost outweighs a small share of a batch)."""
     if candidates <= 0:
         return 1
     needed = math.ceil(candidates / MAX_SPACE_CANDIDATES)
-    return max(1, min(max(evaluation_spaces, needed), candidates))
+    wanted = min(max(evaluation_spaces, needed), candidates)
+    return max(1, min(wanted, candidates // max(least, 1)))
 
 
 def split(items: Sequence[Any], parts: int) -> list[Sequence[Any]]:

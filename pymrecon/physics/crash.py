@@ -89,19 +89,33 @@ def collide_many(
     vehicles: tuple[Vehicle, Vehicle],
     pres: Sequence[PreImpact],
     impacts: Sequence[ImpactModel],
+    candidate_vehicles: Sequence[tuple[Vehicle, Vehicle]] | None = None,
 ) -> list[Crash]:
     """:func:`collide` for many candidates at once: one numpy pass over all of them, and
-    each candidate's crash the same whatever else is in the call."""
+    each candidate's crash the same whatever else is in the call. ``candidate_vehicles``
+    gives each candidate its own pair (a vehicle of another mass, say: its mass and yaw
+    inertia enter the impact, its outline the geometry); None: ``vehicles`` for all."""
     k = len(pres)
     if k == 0:
         return []
+    if candidate_vehicles is not None and len(candidate_vehicles) != k:
+        raise ValueError(f"{len(candidate_vehicles)} vehicle pairs for {k} candidates")
     place = np.array([p.collision_place_m for p in pres], dtype=float)  # (K, 2)
     positions, headings, normals, velocities, yaw_rates = [], [], [], [], []
+    masses: list[float | Vec] = [v.mass_kg for v in vehicles]
+    inertias: list[float | Vec] = [v.yaw_inertia_kgm2 for v in vehicles]
     for index, vehicle in enumerate(vehicles):
         states = [p.states()[index] for p in pres]
         heading_deg = np.array([st.heading_deg for st in states])
         heading = np.radians(heading_deg)
-        part, normal = vehicle.part_point(np.array([st.part_m for st in states]))
+        parts_s = np.array([st.part_m for st in states])
+        if candidate_vehicles is None:
+            part, normal = vehicle.part_point(parts_s)
+        else:
+            each = [pair[index] for pair in candidate_vehicles]
+            part, normal = _part_points(each, parts_s)
+            masses[index] = np.array([v.mass_kg for v in each])
+            inertias[index] = np.array([v.yaw_inertia_kgm2 for v in each])
         positions.append(place - rotate(part, heading))
         headings.append(heading)
         normals.append(rotate(normal, heading))
@@ -127,13 +141,13 @@ def collide_many(
     restitution = np.array([i.restitution for i in impacts])
     impulse_ratio = np.array([i.impulse_ratio for i in impacts])
     sol = solve_impact(
-        vehicles[0].mass_kg,
-        vehicles[0].yaw_inertia_kgm2,
+        masses[0],
+        inertias[0],
         cm[0],
         vel[0],
         yaw_rates[0],
-        vehicles[1].mass_kg,
-        vehicles[1].yaw_inertia_kgm2,
+        masses[1],
+        inertias[1],
         cm[1],
         vel[1],
         yaw_rates[1],
@@ -176,3 +190,17 @@ def collide_many(
         )
         for i in range(k)
     ]
+
+
+def _part_points(vehicles: Sequence[Vehicle], parts_s: Vec) -> tuple[Vec, Vec]:
+    """The collided point and outward normal (local frame, (K, 2) each) of candidate i's
+    vehicle ``vehicles[i]`` at ``parts_s[i]``: one call a distinct outline."""
+    outlines: dict[tuple[float, float, float], list[int]] = {}
+    for i, v in enumerate(vehicles):
+        outlines.setdefault((v.cm_to_front_m, v.cm_to_rear_m, v.half_width_m), []).append(i)
+    part = np.empty((len(vehicles), 2))
+    normal = np.empty((len(vehicles), 2))
+    for rows in outlines.values():
+        index = np.array(rows, dtype=np.intp)
+        part[index], normal[index] = vehicles[rows[0]].part_point(parts_s[index])
+    return part, normal

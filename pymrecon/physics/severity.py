@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pymrecon.core.crush import (
     crush_energy_j,
     crush_force_n,
+    crush_sigmas,
     pdof_offset_rad,
     principal_direction_of_force,
 )
@@ -31,6 +32,9 @@ class VehicleCrush:
     pdof_offset_rad: float  #: angle of the force to the damaged face's normal (capped)
     energy_j: float
     peak_force_n: float
+    #: Standard deviations of the energy (J) and force (N) from the depths' uncertainty.
+    energy_sigma_j: float = 0.0
+    peak_force_sigma_n: float = 0.0
 
 
 def crush_of(
@@ -64,6 +68,13 @@ def crush_of(
                 pdof_offset_rad=alpha,
                 energy_j=crush_energy_j(c.depths_m, c.width_m, a, b, alpha),
                 peak_force_n=crush_force_n(c.depths_m, c.width_m, a, b),
+                **dict(
+                    zip(
+                        ("energy_sigma_j", "peak_force_sigma_n"),
+                        crush_sigmas(c.depths_m, c.width_m, a, b, c.depth_sigma_m, alpha),
+                        strict=True,
+                    )
+                ),
             )
         )
     return out[0], out[1]

@@ -394,6 +394,8 @@ def rest_overlay_figure(
     evidence: Sequence[RestEvidence] | None = None,
     title: str = "",
     stiffness: Mapping[str, float] | None = None,
+    posterior: Sequence[ForwardResult] | None = None,
+    intervals_text: str = "",
 ) -> Figure:
     """The scene: impact configuration with each vehicle's velocity before and change of
     velocity (delta-V) in the primary impact, where every other vehicle stood (or moved) at
@@ -406,9 +408,18 @@ def rest_overlay_figure(
     Outlines carry gids by vehicle name: ``at_impact_A`` (the pair at the impact, dashed),
     ``pre_impact_van`` (any other vehicle at its pre-impact state, dotted and hatched),
     ``measured_rest_A`` and ``simulated_rest_A``.
+
+    ``posterior``: forward runs of posterior samples, whose rest outlines are drawn faint
+    and thin in each vehicle's colour below the simulated ones (gid ``posterior_rest_A``,
+    one outline a sample; an infeasible run, which has no rest, is left out).
+    ``intervals_text`` (say the speed intervals, one a line) is printed in a box in the
+    figure's lower left corner, below the scene so that it hides none of it (gid
+    ``posterior_intervals``).
     """
     with quiet_missing_glyphs():
-        return _rest_overlay_figure(scenario, forward, evidence, title, stiffness)
+        return _rest_overlay_figure(
+            scenario, forward, evidence, title, stiffness, posterior, intervals_text
+        )
 
 
 def _check_names(scenario: Scenario, forward: ForwardResult) -> None:
@@ -425,8 +436,12 @@ def _rest_overlay_figure(
     evidence: Sequence[RestEvidence] | None,
     title: str,
     stiffness: Mapping[str, float] | None,
+    posterior: Sequence[ForwardResult] | None = None,
+    intervals_text: str = "",
 ) -> Figure:
     _check_names(scenario, forward)
+    for sample in posterior or ():
+        _check_names(scenario, sample)
     many = len(scenario.names) > 2
     fig = Figure(figsize=(11.0, 6.5) if many else (8.0, 6.5))
     ax = fig.add_subplot()
@@ -510,6 +525,8 @@ def _rest_overlay_figure(
                 zorder=2,
             )
             legend.add(i, simulated)
+    if posterior:
+        _add_posterior_rest(ax, scenario, posterior, colours, legend)
     (place_marker,) = ax.plot(
         place[0],
         place[1],
@@ -566,6 +583,73 @@ def _rest_overlay_figure(
             title=legend_title,
             title_fontsize=8,
         )
+    if intervals_text:
+        _add_intervals_text(ax, intervals_text)
     fig.tight_layout()
     _add_scale_bar(ax)
     return fig
+
+
+#: How the rest outlines of posterior samples are drawn: faint, thin, below the best
+#: solution's simulated outlines (zorder 2) and above the measured ones (zorder 1).
+POSTERIOR_ALPHA = 0.15
+POSTERIOR_LINE_WIDTH = 0.6
+POSTERIOR_ZORDER = 1.5
+
+
+def _add_posterior_rest(
+    ax: Any,
+    scenario: Scenario,
+    posterior: Sequence[ForwardResult],
+    colours: Sequence[VehicleColour],
+    legend: _Legend,
+) -> None:
+    """Each posterior sample's simulated rest outline of each vehicle (gid
+    ``posterior_rest_A``), with one legend entry a vehicle."""
+    samples = [f for f in posterior if f.motion is not None]
+    if not samples:
+        return
+    for i, (key, vehicle) in enumerate(zip(scenario.names, scenario.vehicles, strict=True)):
+        colour = colours[i].line
+        for sample in samples:
+            motion = sample.motion
+            assert motion is not None
+            patch = Polygon(
+                body_polygon(vehicle, motion.rest_position_m[i], float(motion.rest_heading_rad[i])),
+                closed=True,
+                facecolor="none",
+                edgecolor=colour,
+                alpha=POSTERIOR_ALPHA,
+                lw=POSTERIOR_LINE_WIDTH,
+                zorder=POSTERIOR_ZORDER,
+            )
+            patch.set_gid(f"posterior_rest_{key}")
+            ax.add_patch(patch)
+        (line,) = ax.plot(
+            [],
+            [],
+            color=colour,
+            lw=POSTERIOR_LINE_WIDTH,
+            alpha=0.5,
+            label=f"{key} rest of {len(samples)} posterior samples",
+        )
+        legend.add(i, line)
+
+
+def _add_intervals_text(ax: Any, text: str) -> None:
+    """``text`` in a box at the lower left, below the axes (the layout makes room)."""
+    box = ax.annotate(
+        text,
+        xy=(0.0, 0.0),
+        xycoords="axes fraction",
+        xytext=(0.0, -34.0),
+        textcoords="offset points",
+        ha="left",
+        va="top",
+        fontsize=8,
+        family="monospace",
+        bbox={"boxstyle": "round", "facecolor": "white", "alpha": 0.9, "edgecolor": "0.6"},
+        annotation_clip=False,
+        zorder=8,
+    )
+    box.set_gid("posterior_intervals")

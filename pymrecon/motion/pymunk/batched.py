@@ -62,7 +62,7 @@ class BatchRest:
 
 def simulate_many(
     candidates: Sequence[Sequence[BodyStart]],
-    scene: Scene,
+    scene: Scene | Sequence[Scene],
     settings: SimulationSettings,
     *,
     contact_restitution: Sequence[float],
@@ -73,10 +73,14 @@ def simulate_many(
     """Simulate each candidate's vehicles (N each, the same N for all) from their start
     states to rest. ``held_pairs`` (indices within a candidate; default (0, 1) for two
     bodies, else none) are held as in simulate_motion, and so are the contacts: each
-    candidate's ``contact_restitution`` and ``contact_friction`` on its shapes."""
+    candidate's ``contact_restitution`` and ``contact_friction`` on its shapes. ``scene``
+    is the road of every candidate, or one a candidate (each its own friction, say: still
+    one space). A candidate's vehicles are its starts' (each its own mass, say)."""
     k = len(candidates)
     if k == 0:
         return []
+    if not isinstance(scene, Scene) and len(scene) != k:
+        raise ValueError(f"{len(scene)} scenes for {k} candidates")
     per = len(candidates[0])
     if per < 1 or any(len(c) != per for c in candidates):
         raise ValueError("every candidate needs the same number (at least one) of vehicles")
@@ -107,7 +111,8 @@ def simulate_many(
         bodies.append((body, shape))
     pair_list, held_flags = candidate_pairs(k, per, held)
     pairs = VehiclePairs(space, bodies, pair_list, held_flags, filter_held=per > 2)
-    constants = MotionModel.of(starts, scene, dt, tyre_model).constants
+    roads = scene if isinstance(scene, Scene) else [scene[i // per] for i in range(len(starts))]
+    constants = MotionModel.of(starts, roads, dt, tyre_model).constants
 
     rest_pos = np.zeros((len(starts), 2))
     rest_heading = np.zeros(len(starts))

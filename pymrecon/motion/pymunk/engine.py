@@ -113,7 +113,7 @@ def default_held_pairs(bodies: int) -> tuple[tuple[int, int], ...]:
 
 def simulate_motion(
     starts: Sequence[BodyStart],
-    scene: Scene,
+    scene: Scene | Sequence[Scene],
     settings: SimulationSettings,
     *,
     held_pairs: Sequence[tuple[int, int]] | None = None,
@@ -130,7 +130,8 @@ def simulate_motion(
     a body. ``hold_crash_contact=False`` holds none: Pymunk resolves every contact. A body
     that starts with zero velocity stays where it is until something strikes it. Every
     contact Pymunk resolves is reported (``secondary_impacts``; recording it changes
-    nothing of the motion).
+    nothing of the motion). ``scene`` is the road of every body (or one a start: see
+    :meth:`MotionModel.of`); each body's mass and yaw inertia are its start's vehicle's.
     """
     n = len(starts)
     if n < 1:

@@ -53,18 +53,38 @@ class MotionModel:
     def of(
         cls,
         starts: Sequence[BodyStart],
-        scene: Scene,
+        scene: Scene | Sequence[Scene],
         dt: float,
         tyre_model: TyreModel = LOCKED,
     ) -> MotionModel:
-        """The motion model of these bodies on this road with steps of ``dt`` s."""
-        distinct: dict[int, int] = {}  # a population repeats the same few vehicles
-        for s in starts:
-            distinct.setdefault(id(s.vehicle), len(distinct))
-        vehicles = list({id(s.vehicle): s.vehicle for s in starts}.values())
-        index = np.array([distinct[id(s.vehicle)] for s in starts], dtype=np.intp)
-        k = np.empty(len(starts), dtype=kernel.constants_dtype(tyre_model))
-        per_vehicle = tyre_model.constants(vehicles, scene.mu, scene.g_mps2, dt)
+        """The motion model of these bodies on this road (or each on its own: one scene a
+        start, a candidate's friction say) with steps of ``dt`` s. Equal (vehicle, scene)
+        pairs share one record of constants, so a population builds few."""
+        scenes = [scene] * len(starts) if isinstance(scene, Scene) else list(scene)
+        if len(scenes) != len(starts):
+            raise ValueError(f"{len(scenes)} scenes for {len(starts)} bodies")
+        # a population repeats the same few vehicles on the same few roads: by identity
+        # first (cheap), then by value (a vehicle of a candidate's mass is a new object)
+        distinct: dict[tuple[Vehicle, Scene], int] = {}
+        seen: dict[tuple[int, int], int] = {}
+        index = np.empty(len(starts), dtype=np.intp)
+        for i, (s, road) in enumerate(zip(starts, scenes, strict=True)):
+            j = seen.get((id(s.vehicle), id(road)))
+            if j is None:
+                j = distinct.setdefault((s.vehicle, road), len(distinct))
+                seen[(id(s.vehicle), id(road))] = j
+            index[i] = j
+        records = list(distinct)
+        by_road: dict[Scene, list[int]] = {}  # the records of each road, in order
+        for j, (_, road) in enumerate(records):
+            by_road.setdefault(road, []).append(j)
+        per_vehicle: dict[str, NDArray[Any]] = {}
+        for road, rows in by_road.items():
+            values = tyre_model.constants([records[j][0] for j in rows], road.mu, road.g_mps2, dt)
+            for name, v in values.items():
+                if name not in per_vehicle:
+                    per_vehicle[name] = np.empty((len(records), *np.shape(v)[1:]))
+                per_vehicle[name][rows] = v
         per_vehicle["box"] = np.array(
             [
                 (
@@ -73,12 +93,15 @@ class MotionModel:
                     0.5 * (v.cm_to_front_m + v.cm_to_rear_m),
                     v.half_width_m,
                 )
-                for v in vehicles
+                for v, _ in records
             ]
         )
+        k = np.empty(len(starts), dtype=kernel.constants_dtype(tyre_model))
         for name, values in per_vehicle.items():
             k[name] = values[index]
-        k["aero"] = np.array([aero_of(s, scene) for s in starts]).reshape(-1, 3)
+        k["aero"] = np.array(
+            [aero_of(s, road) for s, road in zip(starts, scenes, strict=True)]
+        ).reshape(-1, 3)
         missing = set(k.dtype.names or ()) - set(per_vehicle) - {"aero"}
         if missing:
             raise ValueError(f"tyre model {tyre_model.name!r} gives no {sorted(missing)}")
