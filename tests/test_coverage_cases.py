@@ -193,3 +193,24 @@ def test_each_kind_has_its_geometry(cases):
             assert 80.0 <= a <= 110.0 and 0.0 <= b <= 10.0
         else:
             pytest.fail(f"unknown kind {kind}")
+
+
+def test_a_small_coverage_benchmark_covers_the_true_speeds():
+    """The benchmark's own path (tools/bench_coverage.py) on two synthetic cases with noisy
+    evidence (an oblique and a rear-end impact), a short posterior: each run
+    converges, its 90 % intervals contain the true speeds (4 intervals: at least 3 must,
+    P = 0.95 for calibrated intervals), and the table counts them."""
+    import bench_coverage as bench
+
+    cases = [c for c in cc.make_cases(4, SEED, SIGMA_M) if c.kind in ("oblique", "rear-end")]
+    small = {"posterior_walkers": 24, "posterior_ess": 300}  # the search's defaults
+    records = [bench.run_case(c, {**small, "seed": 7 + c.index}, 1) for c in cases]
+    assert all(r["converged"] for r in records), [bench.why_not(r) for r in records]
+    covered = [r["covered"][name] for r in records for name in bench.SPEEDS]
+    assert sum(covered) >= 3, records
+    for r in records:
+        for name in bench.SPEEDS:
+            assert 0.0 < r["width_kmh"][name] < r["bounds"][name][1] - r["bounds"][name][0]
+    summary = bench.summarise(records)
+    assert summary["overall"]["covered"] == sum(covered)
+    assert summary["overall"]["speeds"] == 4 and not summary["not_converged"]

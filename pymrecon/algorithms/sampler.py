@@ -266,9 +266,11 @@ class EnsembleSampler:
         for i in range(e):
             x = kept[:, i]  # (steps, W, d)
             for j in range(d):
-                if np.ptp(x[..., j]) == 0:
+                moved = np.ptp(x[..., j], axis=0) > 0  # a walker stuck all along: no series
+                if np.count_nonzero(moved) < 2:
                     continue  # stuck or fixed: no estimate
-                out[i, j] = float(integrated_time(x[..., j : j + 1], tol=0, quiet=True)[0])
+                tau = float(integrated_time(x[:, moved, j : j + 1], tol=0, quiet=True)[0])
+                out[i, j] = tau if np.isfinite(tau) else np.inf
         return out
 
     def effective_samples(self, tau: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
