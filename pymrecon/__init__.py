@@ -3,7 +3,8 @@
 The forward model: :func:`simulate` takes a :class:`Scenario` (or :func:`load_scenario`
 reads one) through the impulse-momentum impact and a Pymunk simulation of the motion to
 rest; :func:`reconstruct` searches the pre-impact state that reproduces the measured rest
-positions. Names are imported lazily, so ``pymrecon.core`` stays free of pymunk.
+positions, then samples the posterior of every gene (its ``uncertainty``: intervals,
+diagnostics, warnings). Names are imported lazily, so ``pymrecon.core`` stays free of pymunk.
 """
 
 from __future__ import annotations
@@ -37,6 +38,8 @@ _EXPORTS = {
     "Reconstruction": "pymrecon.reconstruction",
     "ReconstructionResult": "pymrecon.inference.result",
     "Evaluation": "pymrecon.inference.evaluation",
+    "Uncertainty": "pymrecon.inference.uncertainty",
+    "Inputs": "pymrecon.forward",
 }
 
 __all__ = ["__version__", *_EXPORTS]

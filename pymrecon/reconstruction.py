@@ -542,8 +542,9 @@ class Reconstruction(ReconstructionResult):
         return truth_error(self)
 
     def write(self, directory: str | Path, figures: bool = True) -> list[Path]:
-        """result.json, logbook.csv, logbook.json, hall_of_fame.json, a copy of the scenario
-        file and (``figures``) convergence.png and rest_overlay.png in ``directory``."""
+        """result.json, logbook.csv, logbook.json, hall_of_fame.json, posterior.csv (with a
+        posterior), a copy of the scenario file and (``figures``) convergence.png,
+        rest_overlay.png and posterior.png in ``directory``."""
         from pymrecon.io.results import write_results
 
         paths = write_results(self, directory)

@@ -295,7 +295,25 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", action="append", default=[], type=override, metavar="NAME=V")
     parser.add_argument("--kinds", help="only these kinds, comma-separated")
     parser.add_argument("--out", type=Path, help="JSON file (the markdown table beside it)")
+    parser.add_argument(
+        "--only", metavar="FIRST-LAST", help="only the cases of these indices (a share of a run)"
+    )
+    parser.add_argument(
+        "--merge",
+        nargs="+",
+        type=Path,
+        metavar="JSONL",
+        help="no run: the table of the records these runs wrote (their .jsonl files)",
+    )
     args = parser.parse_args(argv)
+    if args.merge:
+        records = [
+            json.loads(line) for path in args.merge for line in path.read_text().splitlines()
+        ]
+        records.sort(key=lambda r: r["index"])
+        print(f"{len(records)} runs from {', '.join(map(str, args.merge))}")
+        print(table(summarise(records)))
+        return 0
 
     settings: dict[str, Any] = dict(QUICK) if args.quick else {}
     for name in ("population", "generations", "posterior_evaluations"):
@@ -318,6 +336,9 @@ def main(argv: list[str] | None = None) -> int:
     drawn_s = time.perf_counter() - start
     if kinds is not None:
         cases = [c for c in cases if c.kind in kinds]
+    if args.only:
+        first, _, last = args.only.partition("-")
+        cases = [c for c in cases if int(first) <= c.index <= int(last or first)]
     kept = f"{len(cases)} of {args.cases}" if kinds is not None else f"{len(cases)}"
     print(f"{kept} cases drawn in {drawn_s:.1f} s (seed {args.seed}, sigma {args.sigma} m)")
     print(f"settings: {settings or 'the defaults'}, posterior on, {args.workers} workers")
@@ -327,6 +348,9 @@ def main(argv: list[str] | None = None) -> int:
         # each case its own search seed, so a rerun of one case gives the same result
         record = run_case(case, {"seed": 1000 * args.seed + case.index, **settings}, args.workers)
         records.append(record)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with out.with_suffix(".jsonl").open("a", encoding="utf-8") as f:  # kept as it goes
+            f.write(json.dumps(record) + "\n")
         cells = []
         for name in SPEEDS:
             i = record["intervals"].get(name)

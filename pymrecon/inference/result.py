@@ -9,7 +9,7 @@ from typing import Any
 from pymrecon.forward import ForwardResult, Inputs, candidate_model, never_parted_warning
 from pymrecon.inference.evaluation import Evaluation
 from pymrecon.inference.genes import GeneSpace, genes_at_bounds, truth_outside_bounds
-from pymrecon.inference.uncertainty import Uncertainty
+from pymrecon.inference.uncertainty import FIT_P_VALUE, Uncertainty
 from pymrecon.model.quantities import unit_of
 from pymrecon.model.scenario import ImpactModel, Scenario
 from pymrecon.model.settings import SearchSettings
@@ -77,6 +77,11 @@ class ReconstructionResult:
         """The best solution's genes that lie on a bound ("low" or "high")."""
         return genes_at_bounds(self.space, list(self.best.vector))
 
+    def _within_noise(self) -> bool:
+        """Whether the posterior's chi-square test finds the best fit within the noise."""
+        u = self.uncertainty
+        return u is not None and u.diagnostics.get("fit_p_value", 0.0) >= FIT_P_VALUE
+
     def warnings(self) -> list[str]:
         """Every warning that applies to this result, one sentence each."""
         out = []
@@ -90,6 +95,14 @@ class ReconstructionResult:
             out.append(
                 "no physical candidate was found: the best candidate's impact is not "
                 f"physical ({best.evaluation.reason})"
+            )
+        elif best.at_rest and not self.converged and self._within_noise():
+            d = self.uncertainty.diagnostics  # type: ignore[union-attr]
+            out.append(
+                f"the best fitness, {best.fitness_mm:.1f} mm, is above the stop threshold of "
+                f"{self.settings.threshold_mm:g} mm, but within the stated noise of the "
+                f"evidence (chi-square {d['best_chi2']:.1f} for {d['degrees_of_freedom']} "
+                "degree(s) of freedom): a noisy measurement is not reproduced exactly"
             )
         elif best.at_rest and not self.converged:
             out.append(

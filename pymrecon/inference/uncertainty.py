@@ -401,8 +401,10 @@ def summarise(
             )
     lo, hi = np.percentile(samples, (0.5, 99.5), axis=0)
     margin = DISAGREE_MARGIN * (hi - lo) + 1e-9 * widths
+    # as probable as a typical posterior sample (above the samples' 5th percentile)
+    typical = float(np.percentile(chain.log_probs[:, [e for g in kept_modes for e in g]], 5))
     for vector, lp, _chi2 in hall_of_fame[1:]:
-        if lp < best_lp[0] - NEGLIGIBLE_MODE:
+        if lp < typical:
             continue
         outside = [
             n
@@ -413,8 +415,9 @@ def summarise(
         if outside:
             values = ", ".join(f"{n} = {vector[names.index(n)]:.4g}" for n in outside[:3])
             warnings.append(
-                f"the hall of fame and the posterior disagree: a candidate that fits as well "
-                f"({values}) lies outside the posterior's samples; a mode may be missing"
+                f"the hall of fame and the posterior disagree: a candidate of the search as "
+                f"probable as the posterior's samples ({values}) lies outside them; a mode "
+                "may be missing"
             )
             break
     diagnostics = {
