@@ -502,7 +502,7 @@ def distinct_basins(
 
 
 #: The fewest candidates of a posterior batch simulated in one Pymunk space.
-POSTERIOR_SPACE_CANDIDATES = 8
+POSTERIOR_SPACE_CANDIDATES = 5
 #: Two candidates within this fraction of every gene's range are in one basin.
 BASIN_DISTANCE = 0.02
 #: Points on the line between two candidates where the posterior density is checked, and
