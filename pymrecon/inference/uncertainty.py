@@ -211,7 +211,7 @@ MAX_SAMPLES = 10_000
 class Chain:
     """What the sampler hands over: the kept chain (steps, E ensembles, W walkers, d) and
     its log-posteriors (steps, E, W), the autocorrelation time of each gene per ensemble
-    (E, d, steps), the acceptance fraction of each walker (E, W), and how it ended."""
+    (E, d), in steps, the acceptance fraction of each walker (E, W), and how it ended."""
 
     kept: NDArray[np.float64]
     log_probs: NDArray[np.float64]
