@@ -97,8 +97,14 @@ def main() -> None:
     parser.add_argument("--out", help="write the result files here")
     args = parser.parse_args()
     scenario = build()
+    # the posterior of this ill-posed case mixes slowly (B's speed and heading trade against
+    # the collision place): an effective sample size of 500, not the default 1000, keeps the
+    # example to a few minutes (raise it, or posterior_evaluations, for a report)
     settings = SearchSettings(
-        population=args.population, generations=args.generations, seed=args.seed
+        population=args.population,
+        generations=args.generations,
+        seed=args.seed,
+        posterior_ess=500,
     )
     result = reconstruct(scenario, settings, workers=args.workers)
     error = result.truth_error()
@@ -106,12 +112,21 @@ def main() -> None:
         f"{scenario.name}: best fitness {result.best.fitness_mm:.1f} mm after "
         f"{result.evaluations} evaluations ({result.wall_time_s:.1f} s)"
     )
+    u = result.uncertainty  # the posterior: quote its intervals, not the best's values
     for key in ("A", "B"):
         speed = result.best.values[f"{key}.speed_kmh"]
         print(
             f"  {key}: speed {speed:.1f} km/h (error {error[key]['speed_kmh']:+.2f} km/h), "
             f"heading error {error[key]['heading_deg']:+.2f} deg"
         )
+        interval = u.intervals.get(f"{key}.speed_kmh") if u is not None else None
+        if interval:
+            print(
+                f"     posterior speed {interval['p50']:.1f} [{interval['p05']:.1f}, "
+                f"{interval['p95']:.1f}] km/h (median [5 %, 95 %])"
+            )
+    for text in result.warnings():
+        print(f"  warning: {text}")
     if args.out:
         # one run at a time in a folder, and nothing stale left beside the new results
         with RunDirectory(args.out, force=True):

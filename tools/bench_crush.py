@@ -30,7 +30,8 @@ TRUE_STIFFNESS_B = dict(zip(("B.stiffness_a_npm", "B.stiffness_b_npm2"), SIDE, s
 
 
 def run(scenario, seed: int, workers: int):
-    return reconstruct(scenario, settings_from_scenario(scenario, seed=seed), workers=workers)
+    settings = settings_from_scenario(scenario, seed=seed, posterior=False)  # the search's
+    return reconstruct(scenario, settings, workers=workers)
 
 
 def main() -> None:

@@ -58,7 +58,8 @@ def main() -> None:
         scenario = load_scenario(ROOT / "scenarios" / f"{name}.toml")
         rows = []
         for seed in seeds_of(args.seeds):
-            overrides: dict[str, Any] = {"seed": seed, **dict(args.set)}
+            # the search alone (tools/bench_posterior.py measures the posterior)
+            overrides: dict[str, Any] = {"seed": seed, "posterior": False, **dict(args.set)}
             if args.no_refine:
                 overrides["refine_evaluations"] = 0
             last: dict[str, Any] = {}

@@ -105,6 +105,7 @@ def main() -> None:
             if not args.no_reconstruct:
                 out = Path(tmp) / f"run{case}"
                 small = ["--population", "6", "--generations", "1", "--no-refine"]
+                small.append("--no-uncertainty")  # the search's input handling, not the posterior
                 small += ["--workers", "1", "--quiet", "--no-figures"]
                 runs.append(("reconstruct", ["reconstruct", str(path), "--out", str(out), *small]))
             for kind, command in runs:
