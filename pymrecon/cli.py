@@ -578,7 +578,9 @@ def _speed_limits(text: str | None, scenario: Any) -> dict[str, float]:
         if name.strip() in out:
             raise InputError("--speed-limit", f"{name.strip()} is given twice")
         out[name.strip()] = number
-    return check_speed_limits(scenario, out)
+    from pymrecon.inference.genes import GeneSpace
+
+    return check_speed_limits(scenario, out, genes=GeneSpace.from_scenario(scenario).names)
 
 
 def _resume_command(args: argparse.Namespace) -> str:

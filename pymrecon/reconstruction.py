@@ -186,7 +186,7 @@ def reconstruct(
     """
     problem = ReconstructionProblem.from_scenario(scenario)
     settings = settings or settings_from_scenario(scenario)
-    limits = check_speed_limits(scenario, speed_limits)
+    limits = check_speed_limits(scenario, speed_limits, genes=problem.space.names)
     start = time.perf_counter()
     phase = resume["phase"] if resume is not None else "ga"
     with ExitStack() as stack:
@@ -249,16 +249,26 @@ def reconstruct(
 
 
 def check_speed_limits(
-    scenario: Scenario, limits: dict[str, float] | None, field: str = "--speed-limit"
+    scenario: Scenario,
+    limits: dict[str, float] | None,
+    field: str = "--speed-limit",
+    genes: Sequence[str] | None = None,
 ) -> dict[str, float]:
-    """Speed limits (km/h) by vehicle name, checked: a vehicle of the scenario, a speed
-    within [0, SPEED_MAX_KMH]."""
+    """Speed limits (km/h) by vehicle name, checked: a vehicle of the scenario whose speed
+    is searched (one of ``genes``, where given), a speed within [0, SPEED_MAX_KMH]."""
     out = {}
     for name, value in (limits or {}).items():
         if name not in scenario.names:
             raise InputError(
                 field,
                 f"{name!r} is not a vehicle of the scenario ({', '.join(scenario.names)})",
+                scenario.source,
+            )
+        if genes is not None and f"{name}.speed_kmh" not in genes:
+            raise InputError(
+                field,
+                f"{name}'s speed is not searched (it is fixed in the scenario): there is no "
+                "posterior of it to compare with a limit",
                 scenario.source,
             )
         if isinstance(value, bool) or not isinstance(value, (int, float)):

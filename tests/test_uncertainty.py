@@ -372,3 +372,70 @@ def test_a_fit_worse_than_the_noise_is_warned(tmp_path):
     u = result.uncertainty
     assert u.diagnostics["best_chi2"] > 50 and u.diagnostics["fit_p_value"] < 1e-3
     assert any(w.startswith("the best fit is worse than the stated noise") for w in u.warnings)
+
+
+def test_a_normal_prior_on_a_gene_that_wraps_goes_the_nearer_way_round():
+    from pymrecon.inference.posterior import Support
+
+    support = Support(np.array([-180.0]), np.array([180.0]), np.array([360.0]))
+    prior = Prior(support, np.array([170.0]), np.array([20.0]))
+    # -175 deg is 15 deg from 170 the short way round (not 345)
+    assert prior.log_density(np.array([-175.0])) == pytest.approx(-0.5 * (15 / 20) ** 2)
+
+
+def test_a_part_round_the_whole_outline_has_a_circular_interval():
+    rng = np.random.default_rng(0)
+    x = rng.normal(0.0, 0.1, 20000) % 10.0  # about s = 0, the wrap point of the outline
+    iv = interval(x, "m", 10.0, 0.0)
+    assert iv["p50"] == pytest.approx(10.0, abs=0.01) or iv["p50"] == pytest.approx(0.0, abs=0.01)
+    assert iv["p05"] == pytest.approx(10.0 - 0.1645, abs=0.01)
+    assert iv["p95"] == pytest.approx(0.1645, abs=0.01)
+
+
+def test_a_speed_limit_needs_a_searched_speed():
+    from pymrecon.reconstruction import check_speed_limits
+
+    scenario = load_scenario(LATERAL)
+    with pytest.raises(InputError) as exc:
+        check_speed_limits(scenario, {"B": 30.0}, genes=("A.speed_kmh",))
+    assert "B's speed is not searched" in str(exc.value)
+    assert check_speed_limits(scenario, {"B": 30}, genes=("B.speed_kmh",)) == {"B": 30.0}
+
+
+def test_walkers_that_never_moved_add_no_effective_samples():
+    from pymrecon.algorithms.sampler import EnsembleSampler
+    from pymrecon.inference.posterior import Support
+
+    rng = np.random.default_rng(2)
+    support = Support(np.array([-50.0]), np.array([50.0]), np.array([np.inf]))
+    s = EnsembleSampler(
+        rng.normal(size=(1, 48, 1)), np.zeros((1, 1)), support, lambda v, e: np.zeros(len(v)),
+        seed=1, max_evaluations=10**6, ess_target=10, watched=[0],
+    )  # fmt: skip
+    chain = np.zeros((400, 1, 48, 1))
+    chain[:, 0, :4, 0] = np.cumsum(rng.normal(size=(400, 4)), axis=0) * 0.1 + rng.normal(
+        size=(400, 4)
+    )  # 4 walkers move, 44 never do
+    s.chain = list(chain)
+    moving_only = EnsembleSampler(
+        rng.normal(size=(1, 4, 1)), np.zeros((1, 1)), support, lambda v, e: np.zeros(len(v)),
+        seed=1, max_evaluations=10**6, ess_target=10, watched=[0],
+    )  # fmt: skip
+    moving_only.chain = list(chain[:, :, :4])
+    assert s.effective_samples()[0] == pytest.approx(moving_only.effective_samples()[0])
+
+
+def test_modes_are_weighted_by_their_probability():
+    """Two normal modes of the same peak density, one twice as wide in both genes: it holds
+    four times the probability (2 x 2), so 80 % against 20 %."""
+    from pymrecon.inference.uncertainty import Chain, mode_weights
+
+    rng = np.random.default_rng(1)
+    kept = rng.normal(size=(400, 2, 30, 2))
+    kept[:, 1] = 2.0 * kept[:, 1] + 20.0
+    lp = np.zeros(kept.shape[:3])  # the same highest density
+    chain = Chain(
+        kept, lp, np.ones((2, 2)), np.ones((2, 30)), True, "converged", 400, 1, 20, 10, 0, 1
+    )
+    w = mode_weights(chain, [[0], [1]], np.array([1.0, 1.0]))
+    np.testing.assert_allclose(w, [0.2, 0.8], atol=0.02)

@@ -2,9 +2,10 @@
 
 Each of several *ensembles* (one per basin the search found) is a set of walkers that
 moves as emcee's ensemble sampler moves them (Foreman-Mackey et al. 2013): a step splits
-the walkers into sub-ensembles and updates each from the others, with emcee's
-differential-evolution moves (``DEMove`` 80 %, ``DESnookerMove`` 20 % of the steps, as
-emcee recommends for correlated, curved posteriors); emcee supplies the proposals, this
+the walkers into two halves and updates each from the other, with emcee's
+differential-evolution move (``DEMove``: its autocorrelation times are half the stretch
+move's on the paper cases; the snooker move's four sub-ensembles would halve the batches
+the simulator runs at once, each at a fixed cost); emcee supplies the proposals, this
 object the loop, so that every batch of proposals goes through the reconstruction's
 runner (any number of workers, the same result) and the whole state can be checkpointed
 between two batches. All ensembles advance in lockstep: one ``ask`` holds the proposals of
@@ -257,7 +258,9 @@ class EnsembleSampler:
 
     def autocorrelation(self) -> NDArray[np.float64]:
         """The integrated autocorrelation time (steps) of each gene, per ensemble (E, d),
-        over the kept chain (emcee's estimator; inf while the chain is too short to say)."""
+        over the kept chain (emcee's estimator over the walkers that moved, scaled by the
+        share of walkers that did, so that W x steps / tau counts only their samples; inf
+        while the chain is too short to say)."""
         kept = self.kept()
         e, _, d = self.shape
         out = np.full((e, d), np.inf)
@@ -270,6 +273,8 @@ class EnsembleSampler:
                 if np.count_nonzero(moved) < 2:
                     continue  # stuck or fixed: no estimate
                 tau = float(integrated_time(x[:, moved, j : j + 1], tol=0, quiet=True)[0])
+                # per walker of the ensemble: a walker that never moved adds no sample
+                tau *= x.shape[1] / np.count_nonzero(moved)
                 out[i, j] = tau if np.isfinite(tau) else np.inf
         return out
 

@@ -12,11 +12,13 @@ evidence, and their product as one log-density a sampler can evaluate in batches
   whose impact is not physical, or whose vehicles are still moving at the time limit, has
   no rest positions: its likelihood is zero.
 
-The log-posterior is -chi2 / 2 + log prior (up to a constant).
+The log-posterior is -chi2 / 2 - sum(log sigma) + log prior, up to a constant (the sum
+matters where a sigma depends on the candidate: the crush mismatches').
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -90,7 +92,11 @@ class Prior:
         """log prior of each vector (..., d), up to a constant; -inf outside the support."""
         x = np.asarray(x, dtype=float)
         n = self.normal
-        z = (x[..., n] - self.centre[n]) / self.spread[n]
+        d = x[..., n] - self.centre[n]
+        wraps = self.support.periodic[n]  # the nearer way round for a gene that wraps
+        period = self.support.period[n]
+        d = np.where(wraps, (d + 0.5 * period) % period - 0.5 * period, d)
+        z = d / self.spread[n]
         out = -0.5 * np.sum(z * z, axis=-1)
         return np.where(self.support.inside(x), out, -np.inf)
 
@@ -111,7 +117,10 @@ class LogPosterior:
         self, vectors: NDArray[np.float64], evaluations: Sequence[Evaluation]
     ) -> NDArray[np.float64]:
         chi2 = np.array([e.chi2 if e.at_rest else np.inf for e in evaluations], dtype=float)
-        return -0.5 * chi2 + self.prior.log_density(np.asarray(vectors, dtype=float))
+        # the Gaussian's normalisation: the crush mismatches' sigmas vary with the candidate
+        # (its stiffness and direction of force), the markers' are constant
+        norm = np.array([math.fsum(math.log(s) for s in e.sigmas) for e in evaluations])
+        return -0.5 * chi2 - norm + self.prior.log_density(np.asarray(vectors, dtype=float))
 
     def of_one(self, vector: Sequence[float], evaluation: Evaluation) -> float:
         return float(self([list(vector)], [evaluation])[0])  # type: ignore[arg-type]

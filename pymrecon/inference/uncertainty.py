@@ -97,13 +97,20 @@ def circular_about(values: NDArray[np.float64], period: float) -> NDArray[np.flo
     return mean + (values - mean + 0.5 * period) % period - 0.5 * period
 
 
-def interval(values: NDArray[np.float64], unit: str, period: float = np.inf) -> dict[str, Any]:
-    """Median and 90 % credible interval of samples: {"p05", "p50", "p95", "unit"}; a
-    heading's ends are wrapped to (-180, 180] after the percentiles are taken."""
+def interval(
+    values: NDArray[np.float64], unit: str, period: float = np.inf, low: float | None = None
+) -> dict[str, Any]:
+    """Median and 90 % credible interval of samples: {"p05", "p50", "p95", "unit"}. Of a
+    quantity that wraps (``period``), the percentiles are taken about the circular mean,
+    and the ends wrapped back: an angle to (-180, 180], any other into [low, low + period)
+    (a collided part round the whole outline)."""
     x = circular_about(np.asarray(values, dtype=float), period)
     p05, p50, p95 = (float(v) for v in np.percentile(x, PERCENTILES))
-    if period == 360.0:
+    if period == 360.0 and low is None:
         p05, p50, p95 = (wrap_deg(v) for v in (p05, p50, p95))
+    elif np.isfinite(period):
+        start = 0.0 if low is None else low
+        p05, p50, p95 = (start + (v - start) % period for v in (p05, p50, p95))
     return {"p05": p05, "p50": p50, "p95": p95, "unit": unit}
 
 
@@ -149,6 +156,27 @@ def modes_of(
     order = np.argsort(best)[::-1]
     values = list(groups.values())
     return [values[k] for k in order]
+
+
+def mode_weights(
+    chain: Chain, modes: list[list[int]], widths: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """Each mode's share of the posterior (summing to 1), from a normal approximation of
+    it: its highest density times the square root of the determinant of its samples'
+    covariance (genes scaled by their ranges). Rough, but it tells a mode that holds a
+    trace of the posterior from one that holds half of it."""
+    scale = np.where(widths > 0, widths, 1.0)
+    logs = []
+    for group in modes:
+        x = chain.kept[:, group].reshape(-1, chain.kept.shape[-1]) / scale
+        lp = float(np.max(chain.log_probs[:, group]))
+        sign, logdet = np.linalg.slogdet(np.atleast_2d(np.cov(x.T)))
+        logs.append(lp + 0.5 * logdet if sign > 0 else -np.inf)
+    logs_a = np.array(logs)
+    if not np.any(np.isfinite(logs_a)):
+        return np.full(len(modes), 1.0 / len(modes))
+    w = np.exp(logs_a - np.max(logs_a))
+    return w / w.sum()
 
 
 def derived_quantities(
@@ -267,9 +295,12 @@ def summarise(
     e = chain.kept.shape[1]
     modes = modes_of(chain.kept, chain.log_probs, widths)
     best_lp = [float(np.max(chain.log_probs[:, g])) for g in modes]
+    weights = mode_weights(chain, modes, widths)
     kept_modes = [
         g for g, lp in zip(modes, best_lp, strict=True) if lp >= best_lp[0] - NEGLIGIBLE_MODE
     ]
+    # each mode kept gets the same share of the samples: its weight is only estimated
+    # (mode_weights), so the intervals span every mode in full (conservative)
     per_mode = min(len(g) for g in kept_modes) * chain.kept.shape[0] * chain.kept.shape[2]
     pooled, labels = [], []
     for m, group in enumerate(kept_modes):
@@ -301,10 +332,14 @@ def summarise(
             column = column[np.isfinite(column)]
             if len(column) == 0:
                 continue
-            period = periods[i] if i < len(names) and periods[i] == 360.0 else np.inf
-            if name.endswith("_deg") and i >= len(names):
-                period = 360.0
-            intervals[name] = interval(column, units[i], period)
+            low = None
+            if i >= len(names):  # a derived angle
+                period = 360.0 if name.endswith("_deg") else np.inf
+            elif widths[i] >= periods[i] - 1e-9:  # round the whole turn or outline
+                period, low = float(periods[i]), float(space.low[i])
+            else:  # within its bounds: a heading's ends wrapped, a part's as they are
+                period = 360.0 if periods[i] == 360.0 else np.inf
+            intervals[name] = interval(column, units[i], period, low)
         for key in ("restitution", "impulse_ratio"):
             if key not in intervals and key in space.fixed:
                 v = float(space.fixed[key])
@@ -337,23 +372,26 @@ def summarise(
     else:
         worst = int(np.argmax(tau))
         least = float(np.min(ess[watched]))
-        ratio = kept_steps / tau[worst] if np.isfinite(tau[worst]) else 0.0
-        need = chain.tau_multiple / max(ratio, 1e-9)
-        more = int(
-            math.ceil(
-                max(need, chain.ess_target / max(float(np.min(ess[watched])), 1e-9), 1.0)
-                * chain.evaluations
-                / 1000.0
+        if np.isfinite(tau[worst]) and least > 0:
+            ratio = kept_steps / tau[worst]
+            factor = max(chain.tau_multiple / ratio, chain.ess_target / least, 1.0)
+            more = int(math.ceil(factor * chain.evaluations / 1000.0) * 1000)
+            length = (
+                f"its kept chain of {kept_steps} steps is {ratio:.0f} autocorrelation times "
+                f"of {names[worst]} long ({chain.tau_multiple:g} needed), and the smallest "
+                f"effective sample size of a speed is {least:.0f} (target "
+                f"{chain.ess_target:g})"
             )
-            * 1000
-        )
+            advice = f"Raise posterior_evaluations to about {more} (--posterior-evaluations)"
+        else:
+            length = (
+                f"its kept chain of {kept_steps} steps is too short, or a gene's walkers too "
+                f"stuck ({names[worst]}), to estimate an autocorrelation time"
+            )
+            advice = "Raise posterior_evaluations several times (--posterior-evaluations)"
         warnings.append(
             f"the posterior did not converge ({chain.stop_reason}, {chain.evaluations} "
-            f"evaluations): its kept chain of {kept_steps} steps is {ratio:.0f} "
-            f"autocorrelation times of {names[worst]} long ({chain.tau_multiple:g} needed), "
-            f"and the smallest effective sample size of a speed is {least:.0f} "
-            f"(target {chain.ess_target:g}); no interval is reported. Raise posterior_evaluations "
-            f"to about {more} (--posterior-evaluations), or narrow the bounds"
+            f"evaluations): {length}; no interval is reported. {advice}, or narrow the bounds"
         )
     if float(np.mean(chain.acceptance)) < 0.05:
         warnings.append(
@@ -380,24 +418,29 @@ def summarise(
             "ensembles": [int(g) for g in group],
             "best_log_posterior": float(np.max(chain.log_probs[:, group])),
             "kept": group in kept_modes,
+            "weight": float(weights[modes.index(group)]),
             "medians": {n: float(v) for n, v in zip(names, np.median(x, axis=0), strict=True)},
         }
         mode_rows.append(row)
     if len(kept_modes) > 1:
         what = "; ".join(
-            ", ".join(f"{names[i]} {r['medians'][names[i]]:.1f}" for i in watched)
+            f"{100 * r['weight']:.0f} %: "
+            + ", ".join(f"{names[i]} {r['medians'][names[i]]:.1f}" for i in watched)
             for r in mode_rows
             if r["kept"]
         )
         warnings.append(
-            f"the posterior has {len(kept_modes)} modes ({what}): the evidence does not decide "
-            "between them; the intervals span all of them, each given equal weight"
+            f"the posterior has {len(kept_modes)} modes (their shares of the posterior, "
+            f"roughly estimated from a normal approximation of each: {what}): the intervals "
+            "span all of them, each given an equal share of the samples, so they are wider "
+            "than the posterior's where a mode holds little of it"
         )
     for r in mode_rows:
         if not r["kept"]:
             warnings.append(
                 "a second basin of the search was sampled and set aside: its best posterior "
-                f"density is e^{r['best_log_posterior'] - best_lp[0]:.0f} of the best mode's"
+                f"density is e^{r['best_log_posterior'] - best_lp[0]:.0f} of the best mode's, "
+                f"its share of the posterior about {100 * r['weight']:.2g} %"
             )
     lo, hi = np.percentile(samples, (0.5, 99.5), axis=0)
     margin = DISAGREE_MARGIN * (hi - lo) + 1e-9 * widths

@@ -32,6 +32,7 @@ from deap import cma
 from pymrecon import __version__
 from pymrecon.algorithms.cmaes import samples_per_iteration
 from pymrecon.algorithms.logbook import COUNT_COLUMNS, LOGBOOK_COLUMNS, OBJECTIVE_COLUMNS
+from pymrecon.algorithms.sampler import MOVES
 from pymrecon.errors import InputError
 from pymrecon.inference.evaluation import (
     AT_REST,
@@ -732,7 +733,9 @@ def _check_posterior(
     accepted = _array(state["accepted"], "posterior.accepted", (ensembles, walkers))
     if np.any(accepted < 0) or np.any(accepted > steps) or np.any(accepted % 1):
         _fail("posterior.accepted", f"must be whole numbers within [0, {steps}]")
-    _int(state["evaluations"], "posterior.evaluations", 0, budget)
+    # the starting rounds may pass the budget before the first step (ensembles x walkers
+    # each, START_ROUNDS + 2 at most), and the last step by one step
+    _int(state["evaluations"], "posterior.evaluations", 0, budget + 12 * ensembles * walkers)
     _int(state["start_round"], "posterior.start_round", 0, 100)
     for i, row in enumerate(_list(state["trace"], "posterior.trace")):
         _dict(row, f"posterior.trace[{i}]")
@@ -750,12 +753,17 @@ def _check_posterior(
     step = state["step"]
     if step is not None:
         step = _dict(step, "posterior.step")
-        nsplits = _int(step.get("nsplits", _MISSING), "posterior.step.nsplits", 2, walkers)
-        _int(step.get("move", _MISSING), "posterior.step.move", 0, 1)
+        nsplits = _int(step.get("nsplits", _MISSING), "posterior.step.nsplits", 2, 2)
+        _int(step.get("move", _MISSING), "posterior.step.move", 0, len(MOVES) - 1)
         _int(step.get("next", _MISSING), "posterior.step.next", 1, nsplits - 1)
         inds = _array(step.get("inds", _MISSING), "posterior.step.inds", (ensembles, walkers))
         if np.any((inds < 0) | (inds >= nsplits) | (inds % 1 != 0)):
             _fail("posterior.step.inds", f"must be sub-ensembles 0 to {nsplits - 1}")
+        for e, row in enumerate(inds):  # the split of a step: halves of equal size
+            if sorted(np.bincount(row.astype(int), minlength=nsplits)) != sorted(
+                np.bincount(np.arange(walkers) % nsplits, minlength=nsplits)
+            ):
+                _fail(f"posterior.step.inds[{e}]", "does not split the walkers in halves")
     _number(state["elapsed_s"], "posterior.elapsed_s", 0.0)
 
 
