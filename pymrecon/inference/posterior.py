@@ -94,7 +94,7 @@ class Prior:
         n = self.normal
         d = x[..., n] - self.centre[n]
         wraps = self.support.periodic[n]  # the nearer way round for a gene that wraps
-        period = self.support.period[n]
+        period = np.where(wraps, self.support.period[n], 1.0)  # no inf % inf
         d = np.where(wraps, (d + 0.5 * period) % period - 0.5 * period, d)
         z = d / self.spread[n]
         out = -0.5 * np.sum(z * z, axis=-1)
