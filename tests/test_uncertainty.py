@@ -19,10 +19,11 @@ from pymrecon.core.crush import crush_energy_j, crush_force_n, crush_sigmas
 from pymrecon.errors import InputError
 from pymrecon.inference.posterior import Prior
 from pymrecon.inference.problem import ReconstructionProblem
-from pymrecon.inference.uncertainty import circular_about, fit_p_value, interval, wrap_deg
+from pymrecon.inference.uncertainty import circular_about, fit_p_value, interval
 from pymrecon.io.results import POSTERIOR_CSV
 from pymrecon.io.scenario_file import load_scenario
 from pymrecon.reconstruction import reconstruct, settings_from_scenario
+from pymrecon.units import wrap_deg
 
 from .conftest import SCENARIOS
 

@@ -15,9 +15,10 @@ from numpy.typing import NDArray
 from pymrecon.core.crush import energy_equivalent_speed_mps, principal_direction_of_force
 from pymrecon.forward import candidate_pairs
 from pymrecon.inference.genes import period_of
+from pymrecon.inference.posterior import Support
 from pymrecon.model.quantities import unit_of
 from pymrecon.physics.crash import collide_many
-from pymrecon.units import mps_to_kmh
+from pymrecon.units import mps_to_kmh, wrap_deg
 
 if TYPE_CHECKING:
     from pymrecon.inference.problem import ReconstructionProblem
@@ -112,12 +113,6 @@ def interval(
         start = 0.0 if low is None else low
         p05, p50, p95 = (start + (v - start) % period for v in (p05, p50, p95))
     return {"p05": p05, "p50": p50, "p95": p95, "unit": unit}
-
-
-def wrap_deg(value: float) -> float:
-    """An angle in degrees wrapped to (-180, 180]."""
-    out = -((-value + 180.0) % 360.0 - 180.0)
-    return 180.0 if out == -180.0 else out
 
 
 def same_mode(a: NDArray[np.float64], b: NDArray[np.float64], scale: NDArray[np.float64]) -> bool:
@@ -292,6 +287,7 @@ def summarise(
     names = list(space.names)
     widths = space.high - space.low
     periods = np.array([period_of(space, n) for n in names])
+    round_all = Support.of(space).periodic  # genes searched all the way round: no bound
     e = chain.kept.shape[1]
     modes = modes_of(chain.kept, chain.log_probs, widths)
     best_lp = [float(np.max(chain.log_probs[:, g])) for g in modes]
@@ -335,7 +331,7 @@ def summarise(
             low = None
             if i >= len(names):  # a derived angle
                 period = 360.0 if name.endswith("_deg") else np.inf
-            elif widths[i] >= periods[i] - 1e-9:  # round the whole turn or outline
+            elif round_all[i]:  # round the whole turn or outline
                 period, low = float(periods[i]), float(space.low[i])
             else:  # within its bounds: a heading's ends wrapped, a part's as they are
                 period = 360.0 if periods[i] == 360.0 else np.inf
@@ -349,7 +345,7 @@ def summarise(
             column = table[:, all_names.index(name)]
             probabilities[f"{name}>{limit:g}"] = float(np.mean(column > limit))
         for i, name in enumerate(names):
-            if np.isfinite(periods[i]) and widths[i] >= periods[i] - 1e-9:
+            if round_all[i]:
                 continue
             x = samples[:, i]
             lo, hi = np.percentile(x, (5, 95))
@@ -452,8 +448,7 @@ def summarise(
         outside = [
             n
             for i, n in enumerate(names)
-            if not (np.isfinite(periods[i]) and widths[i] >= periods[i] - 1e-9)
-            and not lo[i] - margin[i] <= vector[i] <= hi[i] + margin[i]
+            if not round_all[i] and not lo[i] - margin[i] <= vector[i] <= hi[i] + margin[i]
         ]
         if outside:
             values = ", ".join(f"{n} = {vector[names.index(n)]:.4g}" for n in outside[:3])
