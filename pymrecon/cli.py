@@ -28,7 +28,7 @@ from pymrecon.io import jsontext
 EXIT_INPUT = 2
 
 
-def _format_simulation(data: dict[str, Any]) -> str:
+def _format_simulation(data: dict[str, Any], residuals: bool = True) -> str:
     from pymrecon.forward import never_parted_warning
     from pymrecon.units import wrap_deg
 
@@ -172,6 +172,8 @@ def _format_simulation(data: dict[str, Any]) -> str:
         )
     if "fitness_mm" in data:
         lines.append(f"Fitness (paper's evaluation function): {data['fitness_mm']:.1f} mm")
+    if residuals and data.get("evidence_residuals"):
+        lines.append(_format_evidence_residuals(data["evidence_residuals"], rest=False))
     return "\n".join(lines)
 
 
@@ -179,6 +181,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from pymrecon.forward import fill_crush_stiffness, simulate
+    from pymrecon.inference.synthetic import extra_evidence_of, parse_items
     from pymrecon.io.atomic import write_bytes_atomic
     from pymrecon.io.export import (
         check_finite_data,
@@ -191,6 +194,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         load_scenario,
         write_evidence,
     )
+    from pymrecon.model.scenario import FRAME_RATE_RANGE_HZ
 
     scenario = load_scenario(args.scenario)
     chosen: dict[str, float] = {}
@@ -207,6 +211,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             raise InputError("--set", f"{name} is given twice")
         chosen[name] = value
     in_place = False
+    if args.with_evidence and not args.write_evidence:
+        raise InputError("--with", "writes evidence: give it with --write-evidence FILE")
     if args.write_evidence:
         target = Path(args.write_evidence)
         if target.is_dir():
@@ -264,8 +270,16 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                 "limit: their positions are not rest positions",
                 scenario.source,
             )
+        extra = None
+        if args.with_evidence:
+            items = parse_items(args.with_evidence, scenario)
+            fine = replace(
+                scenario.simulation,
+                frame_rate_hz=min(FRAME_RATE_RANGE_HZ[1], 1.0 / scenario.simulation.dt_s),
+            )
+            extra = extra_evidence_of(scenario, simulate(replace(scenario, simulation=fine)), items)
         try:  # what is written must read back: the evidence checks of a scenario
-            replace(scenario, evidence=result.evidence())
+            replace(scenario, evidence=result.evidence(), extra_evidence=extra)
         except InputError as exc:
             raise InputError(
                 "--write-evidence",
@@ -280,6 +294,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             dict(zip(scenario.names, result.evidence(), strict=True)),
             note=f" from [pre_impact], dt = {scenario.simulation.dt_s:g} s",
             dt_s=scenario.simulation.dt_s if args.dt is not None else None,
+            extra=extra,
         )
         if not args.json:
             print(f"wrote evidence to {target}")
@@ -423,7 +438,10 @@ def _format_reconstruction(data: dict[str, Any]) -> str:
         f"{data['execution']['wall_time_s']:.1f} s on {data['execution']['workers']} worker(s)",
     ]
     lines += [f"WARNING: {text}" for text in data.get("warnings", ())]
-    lines.append(_format_simulation(data["solution"]))
+    lines.append(_format_simulation(data["solution"], residuals=False))
+    residuals = _format_evidence_residuals(data.get("evidence_residuals", ()))
+    if residuals:
+        lines.append(residuals)
     if data.get("uncertainty"):
         lines.append(_format_uncertainty(data["uncertainty"]))
     error = data.get("truth_error")
@@ -435,6 +453,25 @@ def _format_reconstruction(data: dict[str, Any]) -> str:
             else:
                 parts.append(f"{key} {value:+.3g}")
         lines.append("Error against the known truth: " + ", ".join(parts))
+    return "\n".join(lines)
+
+
+def _format_evidence_residuals(rows: Sequence[dict[str, Any]], rest: bool = True) -> str:
+    """The fit against every piece of evidence: value, sigma and their ratio, the sigmas
+    that are their kind's defaults marked (``rest``: the best fit of a search, with its
+    rest markers; else a simulation's, against the evidence beyond them)."""
+    if not rows or all(r["default_sigma"] is None for r in rows):
+        return ""  # rest (and crush) only: the table above says it
+    what = "of the best fit" if rest else "beyond the rest positions"
+    lines = [f"Evidence residuals {what} (residual / sigma; * a default sigma):"]
+    for r in rows:
+        mark = "*" if r["default_sigma"] else " "
+        lines.append(
+            f"  {r['name']:<24} {r['value']:>10.3g} {r['unit']:<4} sigma {r['sigma']:>7.3g}{mark}"
+            f" {r['normalised']:>+7.2f}"
+        )
+    if any(r["default_sigma"] for r in rows):
+        lines.append("  * the default of its kind: state the measurement's own (README: Evidence)")
     return "\n".join(lines)
 
 
@@ -958,6 +995,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--force",
         action="store_true",
         help="let --write-evidence overwrite measured [evidence] in the scenario itself",
+    )
+    sim.add_argument(
+        "--with",
+        dest="with_evidence",
+        metavar="ITEMS",
+        help="with --write-evidence, also write this evidence of the simulated truth, each "
+        "with its kind's default uncertainty: impact_point, NAME.direction, NAME.path_point, "
+        "NAME.edr, NAME.mark=WHEEL (FL, FR, RL, RR, CM), NAME.pose, or all (comma-separated)",
     )
     sim.add_argument(
         "--set",

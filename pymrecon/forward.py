@@ -16,7 +16,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pymrecon.core.frames import local_to_global
+from pymrecon.core.tracks import Mark, Pose, TrackResult, TrackSpec
 from pymrecon.errors import InputError
+from pymrecon.model.evidence import WHEELS
 from pymrecon.model.scenario import (
     GENE_LIMITS,
     STIFFNESS_GENES,
@@ -115,6 +117,31 @@ def candidate_pairs(
     return [candidate_model(scenario, i)[2] for i in inputs]
 
 
+def track_spec(scenario: Scenario, dt_s: float | None = None) -> TrackSpec | None:
+    """What the motion must track for the scenario's tyre marks and poses passed
+    (pymrecon.core.tracks), in the order of its vehicles, then of each vehicle's marks and
+    poses; None when it has none (the motion then tracks nothing: the rest-only path)."""
+    extra = scenario.extra_evidence
+    if extra is None or not extra.tracked:
+        return None
+    marks, poses = [], []
+    for i, (key, vehicle) in enumerate(zip(scenario.names, scenario.vehicles, strict=True)):
+        ev = extra.vehicles.get(key)
+        if ev is None:
+            continue
+        for m in ev.tyre_marks:
+            local = (0.0, 0.0) if m.wheel == "CM" else vehicle.wheels_local()[WHEELS.index(m.wheel)]
+            marks.append(
+                Mark(i, (float(local[0]), float(local[1])), np.array(m.points_m), m.partial)
+            )
+        for q in ev.poses:
+            sigma_m, sigma_deg = q.sigmas
+            target = (*q.position_m, deg_to_rad(q.heading_deg))
+            poses.append(Pose(i, target, sigma_m, deg_to_rad(sigma_deg)))  # type: ignore[arg-type]
+    dt = scenario.simulation.dt_s if dt_s is None else dt_s
+    return TrackSpec.of(len(scenario.names), dt, marks, poses)
+
+
 @dataclass(frozen=True)
 class ForwardResult:
     """Outcome of one pre-impact state. ``motion`` is None when the impact is not physical.
@@ -125,6 +152,11 @@ class ForwardResult:
     motion: MotionResult | None
     markers_rest_m: Vec | None  #: (N vehicles, 2 markers, 2) simulated rest marker positions
     names: tuple[str, ...] = ("A", "B")
+
+    @property
+    def tracks(self) -> TrackResult | None:
+        """The path against the tyre marks and poses passed (None: none tracked)."""
+        return None if self.motion is None else self.motion.tracks
 
     @property
     def feasible(self) -> bool:
@@ -179,10 +211,21 @@ def rest_markers(vehicles: Sequence[Vehicle], positions: Vec, headings: Vec) -> 
     )
 
 
+def measured_markers(evidence: Sequence[RestEvidence]) -> tuple[Vec, NDArray[np.bool_]]:
+    """The measured rest markers (N, 2, 2; NaN where not measured) and which were (N, 2)."""
+    nan = (math.nan, math.nan)
+    points = np.array([[e.front_m or nan, e.rear_m or nan] for e in evidence], dtype=float).reshape(
+        -1, 2, 2
+    )
+    return points, np.array([e.measured for e in evidence], dtype=bool).reshape(-1, 2)
+
+
 def marker_errors_mm(markers: Vec, evidence: Sequence[RestEvidence]) -> Vec:
-    """Per vehicle: root of the summed squared marker distances to the evidence, mm."""
-    measured = np.array([e.points() for e in evidence], dtype=float)
-    return 1000.0 * np.sqrt(np.sum((markers - measured) ** 2, axis=(-2, -1)))
+    """Per vehicle: root of the summed squared distances of its measured markers to the
+    evidence, mm (0 for a vehicle of no measured marker)."""
+    measured, mask = measured_markers(evidence)
+    d2 = np.where(mask, np.sum((markers - measured) ** 2, axis=-1), 0.0)
+    return 1000.0 * np.sqrt(np.sum(d2, axis=-1))
 
 
 def body_starts(vehicles: tuple[Vehicle, Vehicle], crash: Crash) -> list[BodyStart]:
@@ -235,11 +278,16 @@ def run_forward(
     impact: ImpactModel | None = None,
     settings: SimulationSettings | None = None,
     inputs: Inputs | None = None,
+    tracks: TrackSpec | bool | None = True,
 ) -> ForwardResult:
     """Impact then motion to rest of one pre-impact state of the scenario's vehicles (with
     these impact coefficients, simulation settings and inputs, friction and masses, default
-    the scenario's)."""
+    the scenario's). ``tracks``: what to track of the path (True: the scenario's marks and
+    poses, :func:`track_spec`; None or False: nothing)."""
     impact = impact or scenario.impact
+    settings = settings or scenario.simulation
+    if tracks is True:
+        tracks = track_spec(scenario, settings.dt_s)
     scene, vehicles, pair = candidate_model(scenario, inputs)
     crash = collide(pair, pre, impact)
     if not crash.feasible:
@@ -247,10 +295,11 @@ def run_forward(
     motion = simulate_motion(
         all_starts(scenario, crash, pre, vehicles),
         scene,
-        settings or scenario.simulation,
+        settings,
         held_pairs=(scenario.pair_index,),
         contact_restitution=impact.restitution,
         contact_friction=impact.secondary_friction,
+        tracks=tracks if isinstance(tracks, TrackSpec) else None,
     )
     markers = rest_markers(scenario.vehicles, motion.rest_position_m, motion.rest_heading_rad)
     return ForwardResult(pre, crash, motion, markers, scenario.names)
@@ -265,6 +314,7 @@ class CandidateRest:
     crash: Crash
     markers_m: Vec | None
     time_limit_reached: bool
+    tracks: TrackResult | None = None  #: the path against the marks and poses passed
 
 
 def run_many(
@@ -272,11 +322,15 @@ def run_many(
     pres: Sequence[PreImpact],
     impacts: Sequence[ImpactModel],
     inputs: Sequence[Inputs | None] | None = None,
+    tracks: TrackSpec | bool | None = True,
 ) -> list[CandidateRest]:
     """:func:`run_forward` of many candidates, their motions simulated together in one
     Pymunk space: rest markers equal to run_forward's, and each candidate's the same
     whatever else is in the call. ``inputs``: one :class:`Inputs` (or None: the
-    scenario's own) a candidate; None: the scenario's own for all."""
+    scenario's own) a candidate; None: the scenario's own for all. ``tracks`` as in
+    :func:`run_forward`."""
+    if tracks is True:
+        tracks = track_spec(scenario)
     if inputs is not None and len(inputs) != len(pres):
         raise ValueError(f"{len(inputs)} inputs for {len(pres)} candidates")
     if inputs is None or all(i is None for i in inputs):  # the usual path
@@ -298,6 +352,7 @@ def run_many(
         held_pairs=(scenario.pair_index,),
         contact_restitution=[impacts[i].restitution for i in physical],
         contact_friction=[impacts[i].secondary_friction for i in physical],
+        tracks=tracks if isinstance(tracks, TrackSpec) else None,
     )
     out = [CandidateRest(c, None, False) for c in crashes]
     if not rests:
@@ -308,7 +363,7 @@ def run_many(
         np.stack([r.rest_heading_rad for r in rests]),
     )
     for i, rest, m in zip(physical, rests, markers, strict=True):
-        out[i] = CandidateRest(crashes[i], m, rest.time_limit_reached)
+        out[i] = CandidateRest(crashes[i], m, rest.time_limit_reached, rest.tracks)
     return out
 
 

@@ -186,7 +186,7 @@ def test_singular_values_are_those_of_the_width_scaled_jacobian():
         assert np.linalg.norm(v) == pytest.approx(1.0)
     assert r["text"][-1] == (
         "The evidence determines 6 of 8 directions of the search; 2 are weak: along them the "
-        "rest positions change by less than one noise sigma across the whole search range, so "
+        "predicted evidence changes by less than one noise sigma across the whole search range, so "
         "the bounds and the priors, not the evidence, decide them."
     )
     assert len(r["text"]) == 3

@@ -382,7 +382,8 @@ def test_a_table_of_a_vehicle_that_is_not_in_vehicles_is_refused_naming_it(table
 def test_a_third_vehicle_is_accepted_and_its_missing_tables_are_named():
     data = data_of("oblique_lateral")
     data["vehicles"]["C"] = dict(data["vehicles"]["B"])
-    assert str(refused(data)) == "case.toml: evidence.C: is required"
+    # a vehicle left out of [evidence] is one whose rest was not measured: accepted
+    assert str(refused(data)).startswith("case.toml: pre_impact.C: is missing")
     data["evidence"]["C"] = {"front_m": [30.0, 0.0], "rear_m": [26.0, 0.0]}
     error = str(refused(data))
     assert error.startswith("case.toml: pre_impact.C: is missing")

@@ -45,11 +45,19 @@ AT_REST, STILL_MOVING, NOT_PHYSICAL = 0, 1, 2
 MIN_VIOLATION = math.ulp(0.0)
 
 
-def residual_names(vehicles: Sequence[str], crush: bool) -> tuple[str, ...]:
-    """The residual components of a scenario with these vehicle names (in order), and
-    with crush evidence or not."""
+def residual_names(
+    vehicles: Sequence[str],
+    crush: bool,
+    measured: Sequence[bool] | None = None,
+    extra: Sequence[str] = (),
+) -> tuple[str, ...]:
+    """The residual components of a scenario with these vehicle names (in order), with
+    crush evidence or not: each measured marker (``measured``: which of the 2N were; None:
+    all), the crush mismatches, then the ``extra`` evidence's (pymrecon.inference.extra)."""
     names = tuple(f"{key}.{marker}_mm" for key in vehicles for marker in MARKERS)
-    return names + CRUSH_RESIDUALS if crush else names
+    if measured is not None:
+        names = tuple(n for n, m in zip(names, measured, strict=True) if m)
+    return names + (CRUSH_RESIDUALS if crush else ()) + tuple(extra)
 
 
 Rank = tuple[int, float, float]
@@ -213,7 +221,13 @@ class PaperFitness:
     distances (the first ``markers`` residuals, mm); with crush evidence combined with the
     energy term, weight (mm/kJ) x |energy mismatch| (kJ), itself combined with the force
     term, force weight (mm/kN) x |force mismatch| (kN), where that weight is not 0:
-    ``hypot(rest, hypot(energy, force))``, the crush terms left out where they are 0."""
+    ``hypot(rest, hypot(energy, force))``, the crush terms left out where they are 0.
+
+    Evidence beyond the rest positions (the residuals after the crush's, with their
+    ``extra_sigmas``) joins at the scale of the rest markers: ``extra_scale_mm`` (their
+    mean uncertainty, mm) x the root of the sum of its squared normalised residuals, so a
+    residual of one sigma weighs as one sigma of a rest point. Without it the fitness is
+    the paper's."""
 
     markers: int  #: marker residuals (2 per vehicle), first in the residual vector
     crush: bool = False  #: the crush residuals follow the markers
@@ -221,6 +235,8 @@ class PaperFitness:
     force_weight_mm_per_kn: float = 0.0
     name: str = "fitness"
     unit: str = "mm"
+    extra_sigmas: tuple[float, ...] = ()  #: of the residuals after the crush's
+    extra_scale_mm: float = 50.0
 
     def rest_mm(self, residuals: Sequence[float]) -> float:
         """The rest-position part alone, mm."""
@@ -233,9 +249,20 @@ class PaperFitness:
             return energy_mm
         return math.hypot(energy_mm, self.force_weight_mm_per_kn * abs(force_kn))
 
+    def extra_mm(self, residuals: Sequence[float]) -> float:
+        """The part of the evidence beyond rest and crush, mm (0 without it)."""
+        if not self.extra_sigmas:
+            return 0.0
+        first = self.markers + (2 if self.crush else 0)
+        values = residuals[first : first + len(self.extra_sigmas)]
+        return self.extra_scale_mm * math.sqrt(
+            math.fsum((r / s) ** 2 for r, s in zip(values, self.extra_sigmas, strict=True))
+        )
+
     def __call__(self, residuals: Sequence[float]) -> float:
         rest = self.rest_mm(residuals)
-        if not self.crush:
-            return rest
-        crush = self.crush_mm(residuals[self.markers], residuals[self.markers + 1])
-        return math.hypot(rest, crush) if crush else rest
+        if self.crush:
+            crush = self.crush_mm(residuals[self.markers], residuals[self.markers + 1])
+            rest = math.hypot(rest, crush) if crush else rest
+        extra = self.extra_mm(residuals)
+        return math.hypot(rest, extra) if extra else rest

@@ -364,17 +364,19 @@ def _summary(rank: int, n: int, n_obs: int, n_weak: int, threshold: float, relat
     sigma = _sigmas(threshold)
     if n_weak == 0 and n == 1:
         return (
-            "The evidence determines the one direction of the search: along it, the rest "
-            f"positions change by at least {sigma} across the whole search range."
+            "The evidence determines the one direction of the search: along it, the "
+            f"predicted evidence changes by at least {sigma} across the whole search range."
         )
     if n_weak == 0:
         return (
             f"The evidence determines all {n} direction{'s' if n != 1 else ''} of the search: "
-            f"along each, the rest positions change by at least {sigma} across the whole "
+            f"along each, the predicted evidence changes by at least {sigma} across the whole "
             "search range."
         )
     are, them, along = ("is", "it", "along it") if n_weak == 1 else ("are", "them", "along them")
-    why = f"{along} the rest positions change by less than {sigma} across the whole search range"
+    why = (
+        f"{along} the predicted evidence changes by less than {sigma} across the whole search range"
+    )
     if relative:
         why += ", or by less than a thousandth of what the best-determined direction changes them"
     line = (

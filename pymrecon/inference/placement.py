@@ -39,13 +39,21 @@ class Placement:
     heading_genes: tuple[int, ...]  #: both headings' gene indices, or () when no turn
     #: Why placement does not apply ("" when it does).
     why_not: str = ""
+    #: Which of the (2N) rest markers were measured (None: all).
+    measured: NDArray[np.bool_] | None = None
 
     @property
     def applies(self) -> bool:
         return not self.why_not
 
     @classmethod
-    def of(cls, space: GeneSpace, evidence: Sequence[RestEvidence]) -> Placement:
+    def of(
+        cls, space: GeneSpace, evidence: Sequence[RestEvidence], ground_evidence: bool = False
+    ) -> Placement:
+        """The placement of candidates of ``space`` against these rest markers;
+        ``ground_evidence``: the scenario has evidence tied to the ground beyond the rest
+        positions (a point of impact, a tyre mark...), which a move would change: then
+        placement does not apply."""
         names = space.names
         x, y = (names.index(n) if n in names else None for n in COLLISION_PLACE)
         headings_of = tuple(f"{k}.heading_deg" for k in space.pair)
@@ -53,14 +61,24 @@ class Placement:
             h in names for h in headings_of
         )
         headings = tuple(names.index(h) for h in headings_of) if turns else ()
-        target = np.array([p for e in evidence for p in e.points()], dtype=float)
-        why = (
-            f"placement does not apply: {', '.join(space.others)} stand(s) outside the primary "
-            "impact, so moving the collision place would move the crash relative to them"
-            if space.others
-            else ""
-        )
-        return cls(space, target, (x, y), headings, why)
+        target = np.array([p for e in evidence for p in e.points()], dtype=float).reshape(-1, 2)
+        measured = np.array([m for e in evidence for m in e.measured], dtype=bool)
+        if space.others:
+            why = (
+                f"placement does not apply: {', '.join(space.others)} stand(s) outside the "
+                "primary impact, so moving the collision place would move the crash relative "
+                "to them"
+            )
+        elif ground_evidence:
+            why = (
+                "placement does not apply: evidence beyond the rest positions (the point of "
+                "impact, a direction, a tyre mark or a pose) would change with the move"
+            )
+        elif len(target) < 2:
+            why = "placement does not apply: fewer than two rest points are measured"
+        else:
+            why = ""
+        return cls(space, target, (x, y), headings, why, None if measured.all() else measured)
 
     def place(
         self, markers_m: NDArray[np.float64], vectors: Sequence[Sequence[float]]
@@ -88,8 +106,9 @@ class Placement:
                 turn_low = np.maximum(turn_low, np.radians(low[i] - vec[:, i]))
                 turn_high = np.minimum(turn_high, np.radians(high[i] - vec[:, i]))
         points = markers_m.reshape(k, -1, 2)
+        fitted = points if self.measured is None else points[:, self.measured]
         turn, shift, _ = best_rigid_fit(
-            points, self.target_m, pivot, turn_low, turn_high, shift_low, shift_high
+            fitted, self.target_m, pivot, turn_low, turn_high, shift_low, shift_high
         )
         moved = rotate(points - pivot[:, None, :], turn) + (pivot + shift)[:, None, :]
         for axis, i in enumerate(self.place_genes):

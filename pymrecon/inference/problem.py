@@ -20,18 +20,22 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pymrecon.core.impact import ImpactStatus
+from pymrecon.core.tracks import TrackResult, TrackSpec
 from pymrecon.errors import InputError
 from pymrecon.forward import (
     CandidateRest,
     ForwardResult,
     candidate_pairs,
+    measured_markers,
     run_forward,
     run_many,
+    track_spec,
 )
 from pymrecon.inference.evaluation import Evaluation, Objective, PaperFitness, residual_names
+from pymrecon.inference.extra import ExtraModel
 from pymrecon.inference.genes import GeneSpace
 from pymrecon.inference.placement import Placement
-from pymrecon.model.scenario import RestEvidence, Scenario
+from pymrecon.model.scenario import REST_SIGMA_M, PreImpact, RestEvidence, Scenario
 from pymrecon.physics.crash import Crash, collide_many
 from pymrecon.physics.severity import VehicleCrush, crush_of
 
@@ -63,12 +67,17 @@ def infeasibility(crash: Crash) -> float:
 
 
 def paper_fitness(scenario: Scenario) -> PaperFitness:
-    """The paper's fitness (mm) over the residuals of ``scenario``, with its crush weights."""
+    """The paper's fitness (mm) over the residuals of ``scenario``, with its crush weights,
+    and the extra evidence at the scale of the rest markers' mean uncertainty."""
+    sigmas = [s for e in scenario.evidence or () for s in e.sigmas_m()]
+    extra = ExtraModel.of(scenario)
     return PaperFitness(
-        markers=2 * len(scenario.names),
+        markers=len(sigmas),
         crush=scenario.crush is not None,
         energy_weight_mm_per_kj=scenario.crush_weight_mm_per_kj,
         force_weight_mm_per_kn=scenario.crush_force_weight_mm_per_kn,
+        extra_sigmas=() if extra is None else extra.sigmas,
+        extra_scale_mm=1000.0 * (sum(sigmas) / len(sigmas) if sigmas else REST_SIGMA_M),
     )
 
 
@@ -91,26 +100,51 @@ class ReconstructionProblem:
     def from_scenario(
         cls, scenario: Scenario, objective: Objective | None = None
     ) -> ReconstructionProblem:
-        if scenario.evidence is None:
+        rest = scenario.evidence or ()
+        if not any(e.points() for e in rest) and (
+            scenario.extra_evidence is None or scenario.extra_evidence.empty
+        ):
             raise InputError(
-                "evidence", "a reconstruction needs the measured rest positions", scenario.source
+                "evidence",
+                "a reconstruction needs evidence: the measured rest positions, or others",
+                scenario.source,
             )
-        return cls(scenario, GeneSpace.from_scenario(scenario), scenario.evidence, objective)  # type: ignore[arg-type]
+        evidence = scenario.evidence or tuple(RestEvidence() for _ in scenario.names)
+        return cls(scenario, GeneSpace.from_scenario(scenario), evidence, objective)
+
+    @cached_property
+    def extra(self) -> ExtraModel | None:
+        """The evidence beyond the rest positions and crush, as residual terms."""
+        return ExtraModel.of(self.scenario)
 
     @cached_property
     def placement(self) -> Placement:
-        return Placement.of(self.space, self.evidence)
+        ground = self.scenario.extra_evidence is not None and (
+            self.scenario.extra_evidence.moves_with_placement
+        )
+        return Placement.of(self.space, self.evidence, ground)
 
     @cached_property
     def residual_names(self) -> tuple[str, ...]:
-        """The residual components, in order: each vehicle's front and rear marker (mm),
-        then with crush evidence the energy (kJ) and force (kN) mismatches."""
-        return residual_names(self.scenario.names, self.scenario.crush is not None)
+        """The residual components, in order: each vehicle's measured front and rear
+        marker (mm), with crush evidence the energy (kJ) and force (kN) mismatches, then
+        the extra evidence's (:mod:`pymrecon.inference.extra`)."""
+        return residual_names(
+            self.scenario.names,
+            self.scenario.crush is not None,
+            self._marker_mask.tolist(),
+            () if self.extra is None else self.extra.names,
+        )
 
     @cached_property
     def _measured_m(self) -> NDArray[np.float64]:
-        """The measured rest markers (N vehicles, 2 markers, 2), m."""
-        return np.array([e.points() for e in self.evidence], dtype=float)
+        """The measured rest markers (N vehicles, 2 markers, 2), m; NaN where not."""
+        return measured_markers(self.evidence)[0]
+
+    @cached_property
+    def _marker_mask(self) -> NDArray[np.bool_]:
+        """Which of the (2N) rest markers, vehicle by vehicle, front first, were measured."""
+        return measured_markers(self.evidence)[1].ravel()
 
     @cached_property
     def marker_sigmas_mm(self) -> tuple[float, ...]:
@@ -122,20 +156,42 @@ class ReconstructionProblem:
     def observations(self) -> int:
         """How many numbers the evidence holds: two coordinates per marker point, and one
         per crush mismatch."""
-        return 2 * len(self.marker_sigmas_mm) + (2 if self.scenario.crush is not None else 0)
+        extra = 0 if self.extra is None else self.extra.dof
+        return (
+            2 * len(self.marker_sigmas_mm) + (2 if self.scenario.crush is not None else 0) + extra
+        )
+
+    @cached_property
+    def components(self) -> int:
+        """The length of a row of :meth:`whitened_many`."""
+        extra = 0 if self.extra is None else self.extra.components
+        return (
+            2 * len(self.marker_sigmas_mm) + (2 if self.scenario.crush is not None else 0) + extra
+        )
 
     # -- one candidate -----------------------------------------------------------------
 
     def forward(self, vector: Sequence[float]) -> ForwardResult:
         pre, impact = self.space.decode(vector)
-        return run_forward(self.scenario, pre, impact, inputs=self.space.inputs(vector))
+        return run_forward(
+            self.scenario, pre, impact, inputs=self.space.inputs(vector), tracks=self._tracks
+        )
+
+    @cached_property
+    def _tracks(self) -> TrackSpec | None:
+        return track_spec(self.scenario)
 
     def evaluation_of(self, result: ForwardResult, vector: Sequence[float]) -> Evaluation:
         """The evaluation of a candidate's forward result."""
         if not result.feasible or result.motion is None or result.markers_rest_m is None:
             return Evaluation.not_physical(infeasibility(result.crash), result.crash.reason)
         return self._rest_evaluation(
-            result.markers_rest_m, result.motion.time_limit_reached, result.crash, vector
+            result.markers_rest_m,
+            result.motion.time_limit_reached,
+            result.crash,
+            vector,
+            pre=result.pre_impact,
+            tracks=result.tracks,
         )
 
     def evaluate(self, vector: Sequence[float]) -> Evaluation:
@@ -149,7 +205,8 @@ class ReconstructionProblem:
     # -- the residuals -----------------------------------------------------------------
 
     def marker_distances_mm(self, markers: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Each marker's distance to its measured rest position (..., N, 2 markers), mm."""
+        """Each marker's distance to its measured rest position (..., N, 2 markers), mm
+        (NaN where not measured)."""
         return 1000.0 * np.sqrt(np.sum((markers - self._measured_m) ** 2, axis=-1))
 
     def crush(
@@ -198,13 +255,19 @@ class ReconstructionProblem:
         crash: Crash,
         vector: Sequence[float],
         moved: Sequence[float] | None = None,
+        *,
+        pre: PreImpact,
+        tracks: TrackResult | None,
     ) -> Evaluation:
-        residuals = self.marker_distances_mm(markers).ravel().tolist()
+        residuals = self.marker_distances_mm(markers).ravel()[self._marker_mask].tolist()
         sigmas = list(self.marker_sigmas_mm)
         crush = self._crush_terms(crash, vector)
         if crush is not None:
             residuals += crush[0]
             sigmas += crush[1]
+        if self.extra is not None:
+            residuals += self.extra.residuals(pre, crash, tracks)[0]
+            sigmas += self.extra.sigmas
         return Evaluation.physical_rest(
             self.residual_names, residuals, self.objective, time_limit_reached, moved, sigmas
         )
@@ -229,13 +292,21 @@ class ReconstructionProblem:
 
     def rests_many(self, vectors: Sequence[Sequence[float]]) -> list[CandidateRest]:
         """Where each candidate's vehicles came to rest, simulated together (run_many)."""
+        return self._rests_many(vectors)[1]
+
+    def _rests_many(
+        self, vectors: Sequence[Sequence[float]]
+    ) -> tuple[list[PreImpact], list[CandidateRest]]:
         decoded = [self.space.decode(v) for v in vectors]
-        return run_many(
+        pres = [pre for pre, _ in decoded]
+        rests = run_many(
             self.scenario,
-            [pre for pre, _ in decoded],
+            pres,
             [imp for _, imp in decoded],
             [self.space.inputs(v) for v in vectors],
+            tracks=self._tracks,
         )
+        return pres, rests
 
     def evaluate_many(
         self, vectors: Sequence[Sequence[float]], placed: bool = False
@@ -249,7 +320,7 @@ class ReconstructionProblem:
         rest positions fit the evidence best (see :mod:`pymrecon.inference.placement`; no
         further simulation), evaluated there, and its record's ``moved`` holds the moved
         gene vector."""
-        rests = self.rests_many(vectors)
+        pres, rests = self._rests_many(vectors)
         out = [
             Evaluation.not_physical(infeasibility(r.crash), r.crash.reason)
             if r.markers_m is None
@@ -267,7 +338,13 @@ class ReconstructionProblem:
         for i, markers, vector in zip(physical, all_markers, moved, strict=True):
             rest = rests[i]
             out[i] = self._rest_evaluation(
-                markers, rest.time_limit_reached, rest.crash, vector, vector if place else None
+                markers,
+                rest.time_limit_reached,
+                rest.crash,
+                vector,
+                vector if place else None,
+                pre=pres[i],
+                tracks=rest.tracks,
             )
         return out  # type: ignore[return-value]
 
@@ -279,15 +356,19 @@ class ReconstructionProblem:
         crush mismatches over theirs; a row of NaN for a candidate that is not physical or
         still moving at the time limit. Its sum of squares is the record's chi2; unlike the
         marker distances it is smooth through a perfect fit (sensitivities are taken of it)."""
-        rests = self.rests_many(vectors)
+        pres, rests = self._rests_many(vectors)
         sigma = np.repeat(np.array(self.marker_sigmas_mm), 2)
-        out = np.full((len(vectors), self.observations), np.nan)
+        mask = np.repeat(self._marker_mask, 2)
+        out = np.full((len(vectors), self.components), np.nan)
         for i, (rest, vector) in enumerate(zip(rests, vectors, strict=True)):
             if rest.markers_m is None or rest.time_limit_reached:
                 continue
-            offsets = 1000.0 * (rest.markers_m - self._measured_m).ravel() / sigma
+            offsets = 1000.0 * (rest.markers_m - self._measured_m).ravel()[mask] / sigma
             crush = self._crush_terms(rest.crash, vector)
             if crush is not None:
                 offsets = np.concatenate([offsets, np.divide(crush[0], crush[1])])
+            if self.extra is not None:
+                white = self.extra.residuals(pres[i], rest.crash, rest.tracks)[1]
+                offsets = np.concatenate([offsets, white])
             out[i] = offsets
         return out

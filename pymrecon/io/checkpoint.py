@@ -40,9 +40,9 @@ from pymrecon.inference.evaluation import (
     STILL_MOVING,
     TIME_LIMIT,
     Rank,
-    residual_names,
 )
 from pymrecon.inference.genes import GeneSpace
+from pymrecon.inference.problem import ReconstructionProblem
 from pymrecon.io.atomic import write_text_atomic
 from pymrecon.model.scenario import Scenario
 from pymrecon.model.settings import SearchSettings
@@ -98,7 +98,7 @@ def fingerprint(scenario: Scenario, settings: Any) -> Fingerprint:
     genes = tuple(
         (g.name, float(g.low), float(g.high)) for g in GeneSpace.from_scenario(scenario).genes
     )
-    residuals = residual_names(scenario.names, scenario.crush is not None)
+    residuals = ReconstructionProblem.from_scenario(scenario).residual_names
     return Fingerprint(_sha256(repr(content)), dataclasses.asdict(settings), genes, residuals)
 
 

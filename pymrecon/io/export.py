@@ -8,6 +8,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,7 @@ from pymrecon import __version__
 from pymrecon.core.crush import energy_equivalent_speed_mps, principal_direction_of_force
 from pymrecon.errors import InputError
 from pymrecon.forward import ForwardResult
+from pymrecon.inference.extra import ExtraModel, Term
 from pymrecon.io import jsontext
 from pymrecon.io.atomic import write_text_atomic
 from pymrecon.model.scenario import FreeState, Scenario, VehicleState
@@ -57,6 +59,37 @@ def dumps_strict(data: Any, source: str | None = None) -> str:
     """Strict JSON (no NaN or Infinity), indented; a non-finite value is an InputError."""
     check_finite_data(data, source)
     return jsontext.dumps(data, indent=2)
+
+
+#: The unit of a residual by the end of its name.
+_UNITS = {"_mm": "mm", "_kj": "kJ", "_kn": "kN", "_deg": "deg", "_kmh": "km/h"}
+
+
+def residual_rows(
+    names: Sequence[str],
+    values: Sequence[float],
+    sigmas: Sequence[float],
+    terms: Sequence[Term] = (),
+) -> list[dict[str, Any]]:
+    """Residuals as result.json's ``evidence_residuals`` holds them: name, value, sigma,
+    unit, value/sigma, whether the sigma is its kind's default (None where the evidence
+    does not say: rest and crush) and what it is (the extra evidence's ``terms``)."""
+    by_name = {t.name: t for t in terms}
+    out = []
+    for name, value, sigma in zip(names, values, sigmas, strict=True):
+        term = by_name.get(name)
+        out.append(
+            {
+                "name": name,
+                "value": _r(value),
+                "sigma": _r(sigma),
+                "unit": next((u for end, u in _UNITS.items() if name.endswith(end)), ""),
+                "normalised": _r(value / sigma, 4),
+                "default_sigma": None if term is None else term.default_sigma,
+                "what": "" if term is None else term.what,
+            }
+        )
+    return out
 
 
 def forward_to_dict(
@@ -106,7 +139,7 @@ def forward_to_dict(
                 "rear": [_r(v) for v in result.markers_rest_m[i, 1]],
             }
             entry["stop_time_s"] = _r(stop) if math.isfinite(stop) else None
-        if errors is not None:
+        if errors is not None and evidence is not None and any(evidence[i].measured):
             entry["rest_error_mm"] = _r(errors[i], 3)
         out["vehicles"][key] = entry
     if scenario.crush is not None:
@@ -132,6 +165,10 @@ def forward_to_dict(
         ]
     if errors is not None:
         out["fitness_mm"] = _r(float(np.sqrt(np.sum(errors**2))), 3)
+    extra = ExtraModel.of(scenario)
+    if extra is not None and result.motion is not None and result.feasible:
+        values = extra.residuals(result.pre_impact, crash, result.tracks)[0]
+        out["evidence_residuals"] = residual_rows(extra.names, values, extra.sigmas, extra.terms)
     return out
 
 

@@ -15,12 +15,13 @@ from pymrecon import __version__
 from pymrecon.algorithms.logbook import COUNT_COLUMNS, LOGBOOK_COLUMNS
 from pymrecon.errors import InputError
 from pymrecon.inference.evaluation import Evaluation
+from pymrecon.inference.extra import ExtraModel
 from pymrecon.inference.genes import physical_values
 from pymrecon.inference.result import ReconstructionResult, Solution, scenario_with_solution
 from pymrecon.inference.uncertainty import Uncertainty
 from pymrecon.io import jsontext
 from pymrecon.io.atomic import write_bytes_atomic, write_text_atomic
-from pymrecon.io.export import forward_to_dict
+from pymrecon.io.export import forward_to_dict, residual_rows
 from pymrecon.model.quantities import quantity_of, unit_of
 from pymrecon.model.scenario import Scenario
 from pymrecon.units import wrap_deg
@@ -92,6 +93,20 @@ def evaluation_to_dict(evaluation: Evaluation) -> dict[str, Any]:
     }
 
 
+def evidence_residuals(scenario: Scenario, evaluation: Evaluation) -> list[dict[str, Any]]:
+    """Each residual of a physical evaluation with its uncertainty
+    (:func:`pymrecon.io.export.residual_rows`); empty when it has none."""
+    if not evaluation.physical or len(evaluation.sigmas) != len(evaluation.residuals):
+        return []
+    extra = ExtraModel.of(scenario)
+    return residual_rows(
+        evaluation.residual_names,
+        evaluation.residuals,
+        evaluation.sigmas,
+        extra.terms if extra is not None else (),
+    )
+
+
 def solution_summary(solution: Solution, space_names: tuple[str, ...]) -> dict[str, Any]:
     """A hall-of-fame entry: fitness, whether it is physical, and its genes."""
     entry: dict[str, Any] = {
@@ -145,6 +160,7 @@ def result_to_dict(result: ReconstructionResult) -> dict[str, Any]:
             ),
         }
     out["evaluation"] = evaluation_to_dict(best.evaluation)
+    out["evidence_residuals"] = evidence_residuals(result.scenario, best.evaluation)
     out["converged"] = result.converged
     out["genes_at_bounds"] = result.genes_at_bounds
     out["warnings"] = result.warnings()

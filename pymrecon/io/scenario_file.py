@@ -21,6 +21,16 @@ from pymrecon.core.frames import local_to_global
 from pymrecon.core.outline import FACES
 from pymrecon.errors import InputError
 from pymrecon.io.atomic import write_text_atomic
+from pymrecon.model.evidence import (
+    EDR,
+    Direction,
+    ExtraEvidence,
+    ImpactPoint,
+    PassedPose,
+    PathPoint,
+    TyreMark,
+    VehicleEvidence,
+)
 from pymrecon.model.scenario import (
     ANGLE_MAX_DEG,
     CRUSH_SIGMA_M,
@@ -225,7 +235,7 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<scenario>") -> Scen
     pre_t = top.table("pre_impact", required=False)
     pre = _pre_impact(pre_t, vehicles, pair) if pre_t else None
     ev_t = top.table("evidence", required=False)
-    evidence = _evidence(ev_t, vehicles) if ev_t else None
+    evidence, extra = _evidence(ev_t, vehicles) if ev_t else (None, None)
     search_t = top.table("search", required=False)
     search = _search(search_t, vehicles, pair) if search_t is not None else None
     crush_t = top.table("crush", required=False)
@@ -243,6 +253,7 @@ def scenario_from_dict(data: dict[str, Any], source: str = "<scenario>") -> Scen
             crush=crush,
             crush_weight_mm_per_kj=crush_weight,
             crush_force_weight_mm_per_kn=force_weight,
+            extra_evidence=extra,
             name=name,
             description=description,
             source=source,
@@ -428,14 +439,23 @@ def _pre_impact(t: _Table, vehicles: dict[str, Vehicle], pair: tuple[str, ...]) 
     )
 
 
-def _evidence(t: _Table, vehicles: dict[str, Vehicle]) -> dict[str, RestEvidence]:
-    t.expect("source", "sigma_m", vehicles=tuple(vehicles))
+def _evidence(
+    t: _Table, vehicles: dict[str, Vehicle]
+) -> tuple[dict[str, RestEvidence], ExtraEvidence | None]:
+    """[evidence]: each vehicle's rest markers (a vehicle or a point may be left out: not
+    measured) and the evidence beyond them (pymrecon.model.evidence)."""
+    t.expect("source", "sigma_m", "impact_point", vehicles=tuple(vehicles))
     t.text("source", "")  # provenance of the measurements, for the record
     sigma = _sigma(t, "sigma_m", REST_SIGMA_M)  # every point's, unless its own is given
+    impact = _impact_point(t)
     out = {}
+    extra: dict[str, VehicleEvidence] = {}
     for key, vehicle in vehicles.items():
+        if not t.has(key):
+            continue
         ev = _sub(t, key)
-        ev.expect("front_m", "rear_m", "rest_pose", "sigma_m", "front_sigma_m", "rear_sigma_m")
+        ev.expect("front_m", "rear_m", "rest_pose", "sigma_m", "front_sigma_m", "rear_sigma_m",
+                  *EXTRA_KEYS)  # fmt: skip
         both = _sigma(ev, "sigma_m", sigma)
         sigmas = {k: _sigma(ev, k, both) for k in ("front_sigma_m", "rear_sigma_m")}
         if ev.has("rest_pose"):
@@ -454,11 +474,100 @@ def _evidence(t: _Table, vehicles: dict[str, Vehicle]) -> dict[str, RestEvidence
             pts = local_to_global(vehicle.markers_local(), cm, heading)
             kwargs = {"front_m": tuple(map(float, pts[0])), "rear_m": tuple(map(float, pts[1]))}
         else:
-            kwargs = {"front_m": ev.point("front_m"), "rear_m": ev.point("rear_m")}
+            kwargs = {k: ev.point(k, None) for k in ("front_m", "rear_m")}
+        extra[key] = _vehicle_evidence(ev)
         ev.finish()
         out[key] = _build(RestEvidence, ev, kwargs | sigmas)
     t.finish()
+    more = ExtraEvidence(impact, extra)
+    return out, None if more.empty else more
+
+
+#: Keys of a vehicle's [evidence.NAME] beyond its rest markers.
+EXTRA_KEYS = ("direction", "path_points", "tyre_marks", "poses", "edr")
+
+
+def _points(t: _Table, key: str) -> list[tuple[float, float]]:
+    """A list of [x, y] points (m); how many the model checks."""
+    value = t.raw(key)
+    if not isinstance(value, list):
+        raise t.error(key, f"must be a list of [x, y] points in metres, got {_show(value)}")
+    out = []
+    for p in value:
+        if not isinstance(p, list) or len(p) != 2:
+            raise t.error(key, f"must be a list of [x, y] points in metres, got {_show(p)} in it")
+        out.append((t._number(key, p[0]), t._number(key, p[1])))
     return out
+
+
+def _tables(t: _Table, key: str) -> list[_Table]:
+    """An array of tables ([[evidence.A.tyre_marks]]), each read strictly."""
+    value = t.raw(key, [])
+    if isinstance(value, dict):
+        value = [value]
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        raise t.error(key, f"must be tables ([[{t.field(key)}]]), got {_show(value)}")
+    return [_Table(v, f"{t.field(key)}[{i}]", t.source) for i, v in enumerate(value)]
+
+
+def _optional(t: _Table, keys: tuple[str, ...]) -> dict[str, Any]:
+    """The numbers among ``keys`` that are given."""
+    return {k: t.number(k) for k in keys if t.has(k)}
+
+
+def _impact_point(t: _Table) -> ImpactPoint | None:
+    p = t.table("impact_point", required=False)
+    if p is None:
+        return None
+    p.expect("position_m", "region_m", "sigma_m")
+    kwargs: dict[str, Any] = {"position_m": p.point("position_m", None)}
+    if p.has("region_m"):
+        kwargs["region_m"] = _points(p, "region_m")
+    kwargs |= _optional(p, ("sigma_m",))
+    p.finish()
+    return _build(ImpactPoint, p, kwargs)
+
+
+def _vehicle_evidence(ev: _Table) -> VehicleEvidence:
+    """A vehicle's evidence beyond its rest markers (marks the keys used)."""
+    direction = None
+    d = ev.table("direction", required=False)
+    if d is not None:
+        d.expect("heading_deg", "sigma_deg")
+        kwargs = {"heading_deg": d.number("heading_deg")} | _optional(d, ("sigma_deg",))
+        d.finish()
+        direction = _build(Direction, d, kwargs)
+    path_points = []
+    for q in _tables(ev, "path_points"):
+        q.expect("position_m", "distance_m", "sigma_m")
+        kwargs = {"position_m": q.point("position_m")} | _optional(q, ("distance_m", "sigma_m"))
+        q.finish()
+        path_points.append(_build(PathPoint, q, kwargs))
+    marks = []
+    for m in _tables(ev, "tyre_marks"):
+        m.expect("wheel", "points_m", "sigma_m", "partial")
+        kwargs = {"wheel": m.text("wheel"), "points_m": _points(m, "points_m")}
+        kwargs |= _optional(m, ("sigma_m",))
+        if m.has("partial"):
+            kwargs["partial"] = m.boolean("partial")
+        m.finish()
+        marks.append(_build(TyreMark, m, kwargs))
+    poses = []
+    for q in _tables(ev, "poses"):
+        q.expect("position_m", "heading_deg", "sigma_m", "sigma_deg")
+        kwargs = {"position_m": q.point("position_m"), "heading_deg": q.number("heading_deg")}
+        kwargs |= _optional(q, ("sigma_m", "sigma_deg"))
+        q.finish()
+        poses.append(_build(PassedPose, q, kwargs))
+    edr = None
+    e = ev.table("edr", required=False)
+    if e is not None:
+        keys = tuple(f.name for f in fields(EDR))
+        e.expect(*keys)
+        kwargs = _optional(e, keys)
+        e.finish()
+        edr = _build(EDR, e, kwargs)
+    return VehicleEvidence(direction, tuple(path_points), tuple(marks), tuple(poses), edr)
 
 
 def _crush(
@@ -600,6 +709,7 @@ def write_evidence(
     evidence: dict[str, RestEvidence],
     note: str = "",
     dt_s: float | None = None,
+    extra: ExtraEvidence | None = None,
 ) -> None:
     """Replace the [evidence] of a scenario file (``evidence`` by vehicle name), keeping its
     comments and layout; with ``dt_s``, also set [simulation] dt_s (the time step that
@@ -615,22 +725,108 @@ def write_evidence(
             table.add("dt_s", dt_s)
             doc.add(tomlkit.nl())
             doc.add("simulation", table)
-    table = tomlkit.table()
-    table.add("source", f"{SIMULATED_SOURCE} {__version__}{note}")
     old = doc.get("evidence")
-    if isinstance(old, dict) and "sigma_m" in old:  # the analyst's stated uncertainty stays
-        table.add("sigma_m", old["sigma_m"])
-    for key, ev in evidence.items():
-        sub = tomlkit.table()
-        sub.add("front_m", [round(v, 6) for v in ev.front_m])
-        sub.add("rear_m", [round(v, 6) for v in ev.rear_m])
-        table.add(key, sub)
+    sigma = old.get("sigma_m") if isinstance(old, dict) else None
+    head: dict[str, Any] = {"source": f"{SIMULATED_SOURCE} {__version__}{note}"}
+    if sigma is not None:  # the analyst's stated uncertainty stays
+        head["sigma_m"] = sigma
+    table = _evidence_table(tuple(evidence), tuple(evidence.values()), extra, 6, head)
     if "evidence" in doc:
         doc["evidence"] = table
     else:
         doc.add(tomlkit.nl())
         doc.add("evidence", table)
     write_text_atomic(path, tomlkit.dumps(doc))
+
+
+def _evidence_table(
+    names: tuple[str, ...],
+    rest: tuple[RestEvidence, ...] | None,
+    extra: ExtraEvidence | None,
+    digits: int | None = None,
+    head: dict[str, Any] | None = None,
+) -> Any:
+    """[evidence] (``head``: its first keys) of these rest markers (by vehicle, in the
+    order of ``names``) and extra evidence, every value written (sigmas too, the defaults
+    as the values used)."""
+
+    def num(v: float) -> float:
+        return round(v, digits) if digits is not None else v
+
+    def pt(p: tuple[float, float]) -> list[float]:
+        return [num(p[0]), num(p[1])]
+
+    out = tomlkit.table(is_super_table=not head)
+    for k, v in (head or {}).items():
+        out.add(k, v)
+    if extra is not None and extra.impact_point is not None:
+        ip = extra.impact_point
+        table = tomlkit.table()
+        if ip.position_m is not None:
+            table.add("position_m", pt(ip.position_m))
+        else:
+            table.add("region_m", [pt(p) for p in ip.points()])
+        table.add("sigma_m", ip.sigma)
+        out.add("impact_point", table)
+    for i, key in enumerate(names):
+        table = tomlkit.table()
+        ev = rest[i] if rest is not None else None
+        if ev is not None:
+            for name, point, sigma in (
+                ("front", ev.front_m, ev.front_sigma_m),
+                ("rear", ev.rear_m, ev.rear_sigma_m),
+            ):
+                if point is not None:
+                    table.add(f"{name}_m", pt(point))
+                    table.add(f"{name}_sigma_m", sigma)
+        more = extra.vehicles.get(key) if extra is not None else None
+        if more is not None:
+            _add_vehicle_extra(table, more, pt)
+        if len(table):
+            out.add(key, table)
+    return out
+
+
+def _add_vehicle_extra(table: Any, ev: VehicleEvidence, pt: Any) -> None:
+    if ev.direction is not None:
+        table.add(
+            "direction",
+            _inline({"heading_deg": ev.direction.heading_deg, "sigma_deg": ev.direction.sigma}),
+        )
+    if ev.edr is not None:
+        values = {f.name: getattr(ev.edr, f.name) for f in fields(EDR)}
+        table.add("edr", _inline({k: v for k, v in values.items() if v is not None}))
+    if ev.path_points:
+        array = tomlkit.aot()
+        for q in ev.path_points:
+            item = tomlkit.table()
+            item.add("position_m", pt(q.position_m))
+            if q.distance_m is not None:
+                item.add("distance_m", q.distance_m)
+            item.add("sigma_m", q.sigma)
+            array.append(item)
+        table.add("path_points", array)
+    if ev.tyre_marks:
+        array = tomlkit.aot()
+        for m in ev.tyre_marks:
+            item = tomlkit.table()
+            item.add("wheel", m.wheel)
+            item.add("sigma_m", m.sigma)
+            if m.partial:
+                item.add("partial", True)
+            item.add("points_m", [pt(p) for p in m.points_m])
+            array.append(item)
+        table.add("tyre_marks", array)
+    if ev.poses:
+        array = tomlkit.aot()
+        for q in ev.poses:
+            item = tomlkit.table()
+            item.add("position_m", pt(q.position_m))
+            item.add("heading_deg", q.heading_deg)
+            item.add("sigma_m", q.sigmas[0])
+            item.add("sigma_deg", q.sigmas[1])
+            array.append(item)
+        table.add("poses", array)
 
 
 def scenario_to_toml(scenario: Scenario) -> str:
@@ -675,16 +871,10 @@ def scenario_to_toml(scenario: Scenario) -> str:
         doc.add("pre_impact", pre)
     if scenario.search is not None:
         doc.add("search", _search_table(scenario))
-    if scenario.evidence is not None:
-        evidence = tomlkit.table(is_super_table=True)
-        for key, ev in zip(scenario.names, scenario.evidence, strict=True):
-            table = tomlkit.table()
-            table.add("front_m", list(ev.front_m))
-            table.add("rear_m", list(ev.rear_m))
-            table.add("front_sigma_m", ev.front_sigma_m)
-            table.add("rear_sigma_m", ev.rear_sigma_m)
-            evidence.add(key, table)
-        doc.add("evidence", evidence)
+    if scenario.evidence is not None or scenario.extra_evidence is not None:
+        doc.add(
+            "evidence", _evidence_table(scenario.names, scenario.evidence, scenario.extra_evidence)
+        )
     if scenario.crush is not None:
         crush = tomlkit.table()
         crush.add("weight_mm_per_kj", scenario.crush_weight_mm_per_kj)

@@ -15,6 +15,7 @@ from typing import Literal
 
 from pymrecon.core.outline import FACES
 from pymrecon.errors import InputError
+from pymrecon.model.evidence import ExtraEvidence
 from pymrecon.model.quantities import (
     ANGLE_MAX_DEG,
     PLACE_MAX_M,
@@ -58,6 +59,9 @@ SIGMA_RANGE_M = (1.0e-4, 10.0)
 #: The default uncertainty of a measured rest point (each coordinate) and of a crush depth.
 REST_SIGMA_M = 0.05
 CRUSH_SIGMA_M = 0.02
+#: Evidence on the road (marks, poses, the point of impact) lies at most this far from the
+#: scene's rest positions and collision place (m): farther is a typing or origin error.
+SCENE_REACH_M = 500.0
 
 
 def check_sigma(name: str, value: float, limits: tuple[float, float]) -> None:
@@ -294,27 +298,45 @@ class RestEvidence:
     """Measured rest positions (m, global) of a vehicle's two marker points:
     the centre of its front face and the centre of its rear face, each with its measurement
     uncertainty: the standard deviation (m) of each coordinate of the point (isotropic
-    Gaussian), default :data:`REST_SIGMA_M`."""
+    Gaussian), default :data:`REST_SIGMA_M`. A point not measured (the vehicle was moved
+    before the survey, say) is None: fewer residuals, wider intervals; ``RestEvidence()``
+    says the vehicle's rest position is not known at all."""
 
-    front_m: tuple[float, float]
-    rear_m: tuple[float, float]
+    front_m: tuple[float, float] | None = None
+    rear_m: tuple[float, float] | None = None
     front_sigma_m: float = REST_SIGMA_M
     rear_sigma_m: float = REST_SIGMA_M
 
     def __post_init__(self) -> None:
         for name in ("front_m", "rear_m"):
-            _set(self, name, _point(name, getattr(self, name)))
-        if math.dist(self.front_m, self.rear_m) == 0:
+            if getattr(self, name) is not None:
+                _set(self, name, _point(name, getattr(self, name)))
+        if self.complete and math.dist(self.front_m, self.rear_m) == 0:  # type: ignore[arg-type]
             raise InputError("rear_m", "the two marker points coincide")
         for name in ("front_sigma_m", "rear_sigma_m"):
             check_sigma(name, getattr(self, name), SIGMA_RANGE_M)
 
-    def points(self) -> tuple[tuple[float, float], tuple[float, float]]:
-        return (self.front_m, self.rear_m)
+    @property
+    def measured(self) -> tuple[bool, bool]:
+        """Whether the front and the rear point were measured."""
+        return (self.front_m is not None, self.rear_m is not None)
 
-    def sigmas_m(self) -> tuple[float, float]:
-        """The uncertainty of the front and of the rear point (m, each coordinate)."""
-        return (self.front_sigma_m, self.rear_sigma_m)
+    @property
+    def complete(self) -> bool:
+        """Both points measured (the rest pose is known)."""
+        return self.front_m is not None and self.rear_m is not None
+
+    def points(self) -> tuple[tuple[float, float], ...]:
+        """The measured points, front first (both when complete)."""
+        return tuple(p for p in (self.front_m, self.rear_m) if p is not None)
+
+    def sigmas_m(self) -> tuple[float, ...]:
+        """The uncertainty of each measured point (m, each coordinate), as :meth:`points`."""
+        return tuple(
+            s
+            for p, s in ((self.front_m, self.front_sigma_m), (self.rear_m, self.rear_sigma_m))
+            if p is not None
+        )
 
 
 @dataclass(frozen=True)
@@ -558,6 +580,9 @@ class Scenario:
     source: str | None = None
     #: The vehicles' names, in order (default: A, B, C, ... or the keys of a dict).
     names: tuple[str, ...] = ()
+    #: Evidence beyond the rest positions and crush (point of impact, directions, tyre
+    #: marks, poses passed, EDR): pymrecon.model.evidence.
+    extra_evidence: ExtraEvidence | None = None
 
     def __post_init__(self) -> None:
         vehicles = self._vehicles()
@@ -580,10 +605,17 @@ class Scenario:
         crush = self._per_vehicle("crush", self.crush, CrushEvidence, self.pair)
         if crush is not None:
             self._check_crush(crush)
+        if isinstance(self.evidence, Mapping):  # a vehicle left out: its rest not measured
+            given = self.evidence
+            if any(k not in self.names for k in given):
+                self._per_vehicle("evidence", given, RestEvidence, self.names)  # the error
+            _set(self, "evidence", {k: given.get(k, RestEvidence()) for k in self.names})
         evidence = self._per_vehicle("evidence", self.evidence, RestEvidence, self.names)
         if evidence is not None:
             self._check_evidence(vehicles, evidence)
         self._check_weights(crush is not None)
+        if self.extra_evidence is not None:
+            self._check_extra()
         if self.search is not None:
             if not isinstance(self.search, SearchSpace):
                 raise InputError("search", "must be a SearchSpace")
@@ -738,7 +770,9 @@ class Scenario:
         self, vehicles: tuple[Vehicle, ...], evidence: tuple[RestEvidence, ...]
     ) -> None:
         for key, vehicle, ev in zip(self.names, vehicles, evidence, strict=True):
-            measured = math.dist(ev.front_m, ev.rear_m)
+            if not ev.complete:
+                continue  # one point, or none: no spacing to check
+            measured = math.dist(ev.front_m, ev.rear_m)  # type: ignore[arg-type]
             spacing = vehicle.length_m  # the centres of the front and rear faces
             depth = self._crush_depth(key)
             c = self.crush[self.pair.index(key)] if depth is not None and self.crush else None
@@ -756,6 +790,8 @@ class Scenario:
         n = len(vehicles)
         for i in range(n):
             for j in range(i + 1, n):
+                if not (evidence[i].complete and evidence[j].complete):
+                    continue
                 overlap = rest_overlap_m((vehicles[i], vehicles[j]), (evidence[i], evidence[j]))
                 di, dj = self._crush_depth(self.names[i]), self._crush_depth(self.names[j])
                 measured = di is not None and dj is not None
@@ -770,6 +806,52 @@ class Scenario:
                         f"{overlap:.2f} m, more than {where} can explain (at most "
                         f"{allowed:.2f} m): check the markers",
                     )
+
+    def _check_extra(self) -> None:
+        """Each item of the extra evidence names a vehicle that can have it, and lies in
+        the scene: within SCENE_REACH_M of the rest positions and the collision place."""
+        extra = self.extra_evidence
+        if not isinstance(extra, ExtraEvidence):
+            raise InputError("extra_evidence", f"must be an ExtraEvidence, got {extra!r}")
+        for key, ev in extra.vehicles.items():
+            if key not in self.names:
+                raise InputError(
+                    f"evidence.{key}",
+                    f"{key!r} is not a vehicle (vehicles: {', '.join(self.names)})",
+                )
+            if key not in self.pair and ev.edr is not None:
+                if ev.edr.delta_v_long_kmh is not None or ev.edr.delta_v_lat_kmh is not None:
+                    raise InputError(
+                        f"evidence.{key}.edr.delta_v_long_kmh",
+                        f"{key} is not in the primary impact ({' and '.join(self.pair)}): the "
+                        "model gives no crash pulse of it",
+                    )
+        anchors = self._scene_anchors()
+        if not anchors:
+            return
+        for where, point in extra.scene_points():
+            far = min(math.dist(point, a) for a in anchors)
+            if far > SCENE_REACH_M:
+                raise InputError(
+                    f"evidence.{where}",
+                    f"[{point[0]:g}, {point[1]:g}] lies {far:.0f} m from the scene (the rest "
+                    f"positions and the collision place; at most {SCENE_REACH_M:g} m): check "
+                    "its coordinates and their origin",
+                )
+
+    def _scene_anchors(self) -> list[tuple[float, float]]:
+        """Where the scene is: the measured rest points, the collision place (given, or
+        the corners of its search bounds)."""
+        out: list[tuple[float, float]] = []
+        for ev in self.evidence or ():
+            out += list(ev.points())
+        if self.pre_impact is not None:
+            out.append(self.pre_impact.collision_place_m)
+        bounds = self.search.bounds if self.search is not None else {}
+        bx, by = bounds.get("collision_x_m"), bounds.get("collision_y_m")
+        if bx is not None and by is not None:
+            out += [(x, y) for x in (bx.low, bx.high) for y in (by.low, by.high)]
+        return out
 
     def _check_crush(self, crush: tuple[CrushEvidence, ...]) -> None:
         for key, vehicle, c in zip(self.pair, self.pair_vehicles, crush, strict=True):

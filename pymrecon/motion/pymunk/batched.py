@@ -29,6 +29,7 @@ import numpy as np
 import pymunk
 from numpy.typing import NDArray
 
+from pymrecon.core.tracks import Accumulators, TrackResult, TrackSpec
 from pymrecon.core.tyre_models import TyreModel
 from pymrecon.core.tyre_models.locked import LOCKED
 from pymrecon.model.scenario import Scene, SimulationSettings
@@ -58,6 +59,8 @@ class BatchRest:
     rest_heading_rad: Vec  #: (N,)
     end_time_s: float
     time_limit_reached: bool
+    #: the path against the marks and poses of simulate_many's ``tracks`` (None: none)
+    tracks: TrackResult | None = None
 
 
 def simulate_many(
@@ -69,13 +72,19 @@ def simulate_many(
     contact_friction: Sequence[float],
     held_pairs: Sequence[tuple[int, int]] | None = None,
     tyre_model: TyreModel = LOCKED,
+    tracks: TrackSpec | None = None,
 ) -> list[BatchRest]:
     """Simulate each candidate's vehicles (N each, the same N for all) from their start
     states to rest. ``held_pairs`` (indices within a candidate; default (0, 1) for two
     bodies, else none) are held as in simulate_motion, and so are the contacts: each
     candidate's ``contact_restitution`` and ``contact_friction`` on its shapes. ``scene``
     is the road of every candidate, or one a candidate (each its own friction, say: still
-    one space). A candidate's vehicles are its starts' (each its own mass, say)."""
+    one space). A candidate's vehicles are its starts' (each its own mass, say).
+
+    ``tracks``: the marks and poses every candidate's path is held against
+    (pymrecon.core.tracks; ``per`` its vehicles, built for this ``dt``), accumulated in the
+    compiled step loop; each BatchRest then has its :class:`TrackResult`. A candidate's
+    tracks, like its rest, are independent of the other candidates in the call."""
     k = len(candidates)
     if k == 0:
         return []
@@ -119,9 +128,12 @@ def simulate_many(
     end_time = np.zeros(k)
     limit_hit = np.zeros(k, dtype=bool)
     max_steps = math.ceil(settings.time_limit_s / dt - 1e-9)
+    if tracks is not None and tracks.per != per:
+        raise ValueError(f"tracks for {tracks.per} vehicles a candidate, not {per}")
+    accumulators = None if tracks is None else Accumulators(tracks, k)
 
     order = space_order(space, [body for body, _ in bodies])
-    stepper = Stepper(pairs, constants, dt, order, order // per, k)
+    stepper = Stepper(pairs, constants, dt, order, order // per, k, accumulators, offsets)
     read = stepper.read_columns
     step, resume = 0, False
     while True:
@@ -141,17 +153,20 @@ def simulate_many(
         rest_pos[order[finished]] = state[:, 0:2] - offsets[cand[finished]]
         rest_heading[order[finished]] = state[:, 2]
         end_time[done] = step * dt
+        stepper.track_rows(finished, raw)  # the final state: the last point of each path
         if len(finished) == len(order):
             break
         stepper.remove(finished)  # the others resume with this step's forces
         resume = True
 
+    results = [None] * k if accumulators is None else accumulators.results()
     return [
         BatchRest(
             rest_position_m=rest_pos[per * c : per * c + per].copy(),
             rest_heading_rad=rest_heading[per * c : per * c + per].copy(),
             end_time_s=float(end_time[c]),
             time_limit_reached=bool(limit_hit[c]),
+            tracks=results[c],
         )
         for c in range(k)
     ]

@@ -31,7 +31,7 @@ import pymunk.batch as batch
 from numba import njit
 from numpy.typing import NDArray
 
-from pymrecon.core import kernel
+from pymrecon.core import kernel, tracks
 
 READ_FIELDS = (
     batch.BodyFields.POSITION
@@ -342,6 +342,7 @@ def run_steps(
     raw: NDArray[np.float64],
     constants: NDArray[Any],
     step_args: tuple,  # type: ignore[type-arg]
+    track_args: tuple | None,  # type: ignore[type-arg]
 ) -> tuple[int, int]:
     """Steps of a space from ``first_step`` on, each: read every body,
     :func:`pymrecon.core.kernel.step`, write the forces, step the space, without returning
@@ -353,7 +354,10 @@ def run_steps(
 
     ``constants`` and ``step_args`` are the arguments of the kernel's step after ``raw``
     (the records apart: a tuple holding a record array costs Numba some microseconds more
-    to type at every call).
+    to type at every call). ``track_args``: those of :func:`pymrecon.core.tracks.track_step`
+    after ``raw``, called each step after the read (once a step, also when the loop returns
+    MOVED and is called again at that step), or None: no tracking (Numba prunes the branch,
+    so that specialisation is the loop without it).
 
     Returns the step reached and why: EVENT (the kernel has something for the caller,
     before this step's write), LIMIT (``max_steps`` reached, read but not written) or
@@ -367,6 +371,8 @@ def run_steps(
         each_body(space, get_iterator, get_data)
         if read_head[0] != n_values or read_address[0] != address:
             return i, MOVED
+        if track_args is not None and tracks.due(i, track_args):
+            tracks.track_step(i, raw, *track_args)
         if kernel.step(raw, constants, *step_args):
             return i, EVENT
         if i >= max_steps:

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from pymrecon.core.tracks import Accumulators, TrackResult, TrackSpec
 from pymrecon.core.tyre_models import TyreModel
 from pymrecon.core.tyre_models.locked import LOCKED
 from pymrecon.model.scenario import Scene, SimulationSettings
@@ -104,6 +105,8 @@ class MotionResult:
     #: Held (crash) pairs that never parted: their contact was ignored to the end, so they
     #: either came to rest engaged or passed through each other (worth a warning).
     never_parted: tuple[tuple[int, int], ...] = field(default=())
+    #: the path against the marks and poses of simulate_motion's ``tracks`` (None: none)
+    tracks: TrackResult | None = None
 
 
 def default_held_pairs(bodies: int) -> tuple[tuple[int, int], ...]:
@@ -121,6 +124,7 @@ def simulate_motion(
     contact_restitution: float = 0.1,
     contact_friction: float = 0.3,
     tyre_model: TyreModel = LOCKED,
+    tracks: TrackSpec | None = None,
 ) -> MotionResult:
     """Simulate N >= 1 vehicles from their start states until all rest or time runs out.
 
@@ -132,6 +136,9 @@ def simulate_motion(
     contact Pymunk resolves is reported (``secondary_impacts``; recording it changes
     nothing of the motion). ``scene`` is the road of every body (or one a start: see
     :meth:`MotionModel.of`); each body's mass and yaw inertia are its start's vehicle's.
+    ``tracks`` (pymrecon.core.tracks; built for N vehicles and this ``dt``): the marks and
+    poses the path is held against, tracked as :func:`~pymrecon.motion.pymunk.batched.simulate_many`
+    does (the result's :attr:`MotionResult.tracks`).
     """
     n = len(starts)
     if n < 1:
@@ -148,7 +155,10 @@ def simulate_motion(
     pair_list, held_flags = candidate_pairs(1, n, held)
     pairs = VehiclePairs(space, bodies, pair_list, held_flags, filter_held=n > 2, report=True)
     model = MotionModel.of(starts, scene, dt, tyre_model)
-    stepper = Stepper(pairs, model.constants, dt)
+    if tracks is not None and tracks.per != n:
+        raise ValueError(f"tracks for {tracks.per} vehicles, not {n}")
+    accumulators = None if tracks is None else Accumulators(tracks, 1)
+    stepper = Stepper(pairs, model.constants, dt, tracks=accumulators)
     read = stepper.read_columns
     stride = max(1, round(1.0 / (settings.frame_rate_hz * dt)))
     max_steps = math.ceil(settings.time_limit_s / dt - 1e-9)
@@ -159,6 +169,7 @@ def simulate_motion(
     while True:
         raw = stepper.state()  # bodies in the order added: the order of ``starts``
         state = raw[:, read]
+        stepper.track(raw, step)
         all_rest = stepper.forces(raw) == 1
         rest = stepper.rest
         newly = rest & np.isnan(stop_time)
@@ -168,6 +179,7 @@ def simulate_motion(
             frames_t.append(step * dt)
             frames.append(state[:, 0:3].copy())
         if all_rest or step >= max_steps:
+            stepper.track_rows(np.arange(n), raw)  # the final state ends every path
             break
         stepper.advance(step)
         step += 1
@@ -188,4 +200,5 @@ def simulate_motion(
         never_parted=tuple(
             (int(a), int(b)) for (a, b), h in zip(pairs.pair_bodies, pairs.held, strict=True) if h
         ),
+        tracks=None if accumulators is None else accumulators.results()[0],
     )

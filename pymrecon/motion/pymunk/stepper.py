@@ -8,7 +8,8 @@ import numpy as np
 import pymunk.batch as batch
 from numpy.typing import NDArray
 
-from pymrecon.core import kernel
+from pymrecon.core import kernel, tracks
+from pymrecon.core.tracks import Accumulators
 from pymrecon.motion.pymunk import chipmunk
 from pymrecon.motion.pymunk import pairs as pairs_module
 from pymrecon.motion.pymunk.chipmunk import READ_BUFFERS, READ_FIELDS, WRITE_BUFFERS, WRITE_FIELDS
@@ -30,6 +31,11 @@ class Stepper:
     The fast paths of :mod:`pymrecon.motion.pymunk.chipmunk` are used where its probes
     pass. The ``pymunk.batch`` buffers are borrowed from :data:`READ_BUFFERS` and
     :data:`WRITE_BUFFERS` and go back when the stepper is collected.
+
+    With ``tracks`` (pymrecon.core.tracks), every step of :meth:`run` tracks the paths of
+    the bodies after its read (as :meth:`track` does), candidate c's positions taken about
+    ``offsets[c]`` (k, 2; default zeros); the caller tracks each candidate's final state
+    (:meth:`track_rows`) when it finishes.
     """
 
     def __init__(
@@ -40,6 +46,8 @@ class Stepper:
         order: NDArray[np.intp] | None = None,
         candidate: NDArray[np.intp] | None = None,
         candidates: int = 1,
+        tracks: Accumulators | None = None,
+        offsets: NDArray[np.float64] | None = None,
     ) -> None:
         order = np.arange(len(pairs.bodies)) if order is None else order
         n = len(order)
@@ -87,6 +95,16 @@ class Stepper:
             self._counts,
             self._axes,
         )
+        self._track_args = (
+            None
+            if tracks is None
+            else tracks.args(
+                self._kernel_args[0],
+                self.order,
+                self.candidate,
+                np.zeros((candidates, 2)) if offsets is None else offsets,
+            )
+        )
 
     def state(self) -> NDArray[np.float64]:
         """(N, 6) raw read of every body; columns :attr:`read_columns` are x, y, angle,
@@ -96,6 +114,17 @@ class Stepper:
         self.read.clear()
         batch.get_space_bodies(self.pairs.space, READ_FIELDS, self.read)
         return np.frombuffer(self.read.float_buf(), dtype=float).reshape(-1, 6)
+
+    def track(self, raw: NDArray[np.float64], step: int) -> None:
+        """Track the state ``raw`` read at ``step`` (at the steps the tracks ask for)."""
+        if self._track_args is not None:
+            tracks.track_step(step, raw, *self._track_args)
+
+    def track_rows(self, rows: NDArray[np.intp], raw: NDArray[np.float64]) -> None:
+        """Track these rows of ``raw`` whatever the step: a finished candidate's final
+        state."""
+        if self._track_args is not None:
+            tracks.track_rows(np.asarray(rows, dtype=np.intp), raw, *self._track_args)
 
     def forces(self, raw: NDArray[np.float64]) -> int:
         """The forces of every body from its state ``raw``; bodies come to rest are held
@@ -159,12 +188,12 @@ class Stepper:
     def run(
         self, step: int, max_steps: int, resume: bool = False
     ) -> tuple[int, NDArray[np.float64], int]:
-        """:meth:`state`, :meth:`forces` and :meth:`advance` from ``step`` on, until a
-        candidate has every body at rest or ``max_steps`` is reached (in the compiled loop
-        where it can run). Returns that step, the state read there and the number of
-        candidates at rest. With ``resume``, ``step`` is where the last run returned, before
-        ``max_steps`` (bodies may have left since): its forces stand, and the run begins
-        with their :meth:`advance`."""
+        """:meth:`state`, :meth:`track`, :meth:`forces` and :meth:`advance` from ``step``
+        on, until a candidate has every body at rest or ``max_steps`` is reached (in the
+        compiled loop where it can run). Returns that step, the state read there and the
+        number of candidates at rest. With ``resume``, ``step`` is where the last run
+        returned, before ``max_steps`` (bodies may have left since): its forces stand, and
+        the run begins with their :meth:`advance`. Each step is tracked once, when read."""
         if resume and step >= max_steps:
             raise ValueError("a run ended at the step limit does not resume")
         if self._direct is not None and self._direct.loop is not None:
@@ -177,6 +206,7 @@ class Stepper:
     def _run_python(self, step: int, max_steps: int) -> tuple[int, NDArray[np.float64], int]:
         while True:
             raw = self.state()
+            self.track(raw, step)
             done = self.forces(raw)
             if done or step >= max_steps:
                 return step, raw, done
@@ -208,6 +238,7 @@ class Stepper:
                 raw,
                 self._constants,
                 self._kernel_args,
+                self._track_args,
             )
             if why == chipmunk.MOVED:  # the read buffer grew: view it again
                 if moved_at == step:  # it keeps moving: step in Python from here
