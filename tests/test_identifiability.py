@@ -299,8 +299,8 @@ def test_a_direction_weak_only_relative_to_the_strongest_is_weak():
     r = identifiability(np.diag([100.0, 5.0]), genes, widths, threshold=4.0)
     assert r["rank"] == 2 and r["weak"] == []
     assert r["text"] == [
-        "The evidence determines all 2 directions of the search: along each, the rest "
-        "positions change by at least 4 noise sigmas across the whole search range."
+        "The evidence determines all 2 directions of the search: along each, the "
+        "predicted evidence changes by at least 4 noise sigmas across the whole search range."
     ]
     # The least determined direction is still named for a plot.
     assert r["weakest_pair"] == ["B.speed_kmh", "A.speed_kmh"]

@@ -7,7 +7,9 @@ A candidate (a gene vector) goes through the impact and the motion to rest; its
   (``A.front_mm``: the distance of vehicle A's simulated front marker from its measured
   rest position, mm; with crush evidence ``crush_energy_kj``, the energy the impact
   dissipates minus the crush energy of both vehicles, kJ, and ``crush_force_kn``, the
-  difference of the two vehicles' peak crush forces, kN);
+  difference of the two vehicles' peak crush forces, kN); then those of the evidence
+  beyond the rest positions (``impact_point_mm``, ``A.mark1.FL_mm``, ``A.edr_speed_kmh``,
+  ...: :mod:`pymrecon.inference.extra`); a marker not measured has none;
 - the **constraint violation**: 0 when the impact is physical, > 0 (how far from physical:
   :func:`pymrecon.inference.problem.infeasibility`) when it is not, and its **reason**;
 - whether the vehicles were still moving at the time limit (their positions are then no

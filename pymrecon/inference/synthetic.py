@@ -12,7 +12,8 @@ Items (``--with``, comma-separated):
 - ``NAME.mark=WHEEL``: the path of that wheel (FL, FR, RL, RR) or of the CM after the
   impact, to rest, as a polyline;
 - ``NAME.pose``: its pose half way through its motion to rest;
-- ``all``: all of them, the marks of every vehicle's front-left wheel.
+- ``all``: all of them, the marks of every vehicle's front-left wheel (for a vehicle
+  outside the primary impact only its mark and pose: it may have stood still before).
 """
 
 from __future__ import annotations
@@ -100,8 +101,9 @@ def parse_items(
             raise InputError(option, f"{text!r} has an empty item")
         if raw == "all":
             out.append(("", "impact_point", ""))
-            for key in scenario.names:
-                out += [(key, kind, "FL" if kind == "mark" else "") for kind in KINDS]
+            for key in scenario.names:  # a vehicle outside the crash: what it left after
+                kinds = KINDS if key in scenario.pair else ("mark", "pose")
+                out += [(key, kind, "FL" if kind == "mark" else "") for kind in kinds]
             continue
         if raw == "impact_point":
             out.append(("", "impact_point", ""))

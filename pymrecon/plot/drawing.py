@@ -16,6 +16,7 @@ from matplotlib.colors import to_hex, to_rgb
 from numpy.typing import NDArray
 
 from pymrecon.core.frames import local_to_global
+from pymrecon.model.evidence import WHEELS, PassedPose
 from pymrecon.model.scenario import PreImpact, RestEvidence
 from pymrecon.model.vehicle import Vehicle
 
@@ -31,6 +32,13 @@ COLOURS = ("#1f5fbf", "#c0392b")
 LIGHT_COLOURS = ("#a9c8f0", "#f3b6ae")
 WHEEL_COLOUR = "#222222"
 WHEEL_SIZE_M = (0.62, 0.22)  # length, width of a drawn tyre
+#: How the evidence on the road is drawn (the overlay and the video): the measured point
+#: of impact (or region) in this colour; measured tyre marks thick (points) and
+#: translucent in the vehicle's colour, dashed where partial.
+IMPACT_EVIDENCE_COLOUR = "#5b2c6f"
+MARK_LINE_WIDTH = 6.0
+MARK_ALPHA = 0.35
+PARTIAL_MARK_DASHES = (0, (2, 1))
 
 #: Colour words a vehicle's name may hold, and the colour drawn for each: strong enough to
 #: see on the white background (pale ones get a dark edge, see :class:`VehicleColour`).
@@ -209,12 +217,66 @@ def pose_from_evidence(vehicle: Vehicle, evidence: RestEvidence) -> tuple[Vec, f
 
     The markers lie on the vehicle's x axis, so the heading is the direction from the rear
     marker to the front marker, and the CM sits ``cm_to_front_m`` behind the front one.
+    Only for complete evidence (both points measured): ValueError otherwise (see
+    :func:`rest_pose_of`).
     """
+    if not evidence.complete:
+        raise ValueError("a rest pose needs both marker points measured (front_m and rear_m)")
     front = np.asarray(evidence.front_m, dtype=float)
     rear = np.asarray(evidence.rear_m, dtype=float)
     heading = math.atan2(front[1] - rear[1], front[0] - rear[0])
     cm = front - vehicle.cm_to_front_m * np.array([math.cos(heading), math.sin(heading)])
     return cm, heading
+
+
+def rest_pose_of(vehicle: Vehicle, evidence: RestEvidence | None) -> tuple[Vec, float] | None:
+    """The measured rest pose (CM, heading) of :func:`pose_from_evidence`, or None where
+    the evidence does not give it (no evidence, or only one of the two points measured)."""
+    if evidence is None or not evidence.complete:
+        return None
+    return pose_from_evidence(vehicle, evidence)
+
+
+def measured_marker_names(evidence: RestEvidence) -> tuple[str, ...]:
+    """Which rest markers were measured ("front", "rear"), in the order of
+    ``evidence.points()``."""
+    return tuple(n for n, m in zip(("front", "rear"), evidence.measured, strict=True) if m)
+
+
+def point_local(vehicle: Vehicle, wheel: str) -> Vec:
+    """A mark point of a vehicle in its body axes: a wheel (FL, FR, RL, RR) or its CM."""
+    if wheel == "CM":
+        return np.zeros(2)
+    return np.asarray(vehicle.wheels_local()[WHEELS.index(wheel)], dtype=float)
+
+
+def point_path(trajectory: Trajectory, index: int, local: Vec) -> Vec:
+    """The global path (F, 2) of body point ``local`` of vehicle ``index`` over the
+    trajectory's records."""
+    heading = trajectory.heading_rad[:, index]
+    c, s = np.cos(heading), np.sin(heading)
+    x, y = float(local[0]), float(local[1])
+    offset = np.stack([c * x - s * y, s * x + c * y], axis=-1)
+    return np.asarray(trajectory.position_m[:, index] + offset, dtype=float)
+
+
+def closest_pass(trajectory: Trajectory, index: int, pose: PassedPose) -> int:
+    """The record of the trajectory where vehicle ``index`` passes closest to ``pose``, in
+    the pose's own metric (distance over its sigma, heading difference over its sigma)."""
+    sigma_m, sigma_deg = pose.sigmas
+    d = trajectory.position_m[:, index] - np.asarray(pose.position_m, dtype=float)
+    dh = trajectory.heading_rad[:, index] - math.radians(pose.heading_deg)
+    dh = (dh + math.pi) % (2.0 * math.pi) - math.pi
+    metric = (d**2).sum(axis=-1) / sigma_m**2 + dh**2 / math.radians(sigma_deg) ** 2
+    return int(np.argmin(metric))
+
+
+def state_before_impact(pair: Sequence[str], pre_impact: PreImpact, key: str) -> Any:
+    """Vehicle ``key``'s state just before the impact (speed_kmh, heading_deg,
+    sideslip_deg): its state of the primary impact, or its own pre-impact state."""
+    if key in pair:
+        return pre_impact.states()[list(pair).index(key)]
+    return pre_impact.others[key]
 
 
 def scale_bar_length(span: float, low: float = 0.10, high: float = 0.25) -> float:

@@ -22,21 +22,29 @@ from typing import IO, Any
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
 from matplotlib.legend import Legend
-from matplotlib.patches import Polygon
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle, Polygon
 from numpy.typing import NDArray
 
 from pymrecon.forward import ForwardResult
+from pymrecon.model.evidence import ExtraEvidence
 from pymrecon.model.scenario import RestEvidence, Scenario
 from pymrecon.plot.drawing import (
+    IMPACT_EVIDENCE_COLOUR,
+    MARK_ALPHA,
+    MARK_LINE_WIDTH,
+    PARTIAL_MARK_DASHES,
     WHEEL_COLOUR,
     body_polygon,
     contact_point,
     impact_poses,
-    pose_from_evidence,
+    measured_marker_names,
     poses_at,
     quiet_missing_glyphs,
+    rest_pose_of,
     secondary_impacts,
     vehicle_colours,
     vehicle_label,
@@ -90,9 +98,12 @@ class MotionRenderer:
     :func:`~pymrecon.plot.drawing.vehicle_colours`) with its name beside it; a vehicle
     outside the primary impact also has a dashed outline where it stood at the impact. The
     measured rest outlines (``evidence``, in the order of ``scenario.names``; default the
-    scenario's) are drawn light. The legend below the axes gives each vehicle's measured
-    rest and its pre-impact speed and time to rest. A secondary impact the motion reports
-    is marked where the vehicles touch for SECONDARY_MARK_S after it begins.
+    scenario's) are drawn light, where both markers were measured (else a cross on the one
+    measured). The evidence on the road after the impact (``scenario.extra_evidence``: the
+    point of impact, tyre marks, poses passed) is drawn once, beneath the vehicles. The
+    legend below the axes gives each vehicle's measured rest and road evidence and its
+    pre-impact speed and time to rest. A secondary impact the motion reports is marked
+    where the vehicles touch for SECONDARY_MARK_S after it begins.
     """
 
     def __init__(
@@ -142,7 +153,7 @@ class MotionRenderer:
             for f in range(len(self.times))
             for i, v in enumerate(self.vehicles)
         ]
-        ghosts: list[Polygon | None] = [None] * n
+        ghosts: list[Any] = [None] * n  # the legend entry of each measured rest
         self.starts: dict[str, Polygon] = {}
         poses = impact_poses(scenario.names, scenario.pair, forward.crash, forward.pre_impact)
         for i, v in enumerate(self.vehicles):
@@ -164,22 +175,12 @@ class MotionRenderer:
                 ax.add_patch(start)
                 self.starts[key] = start
             if evidence is not None:
-                cm, heading = pose_from_evidence(v, evidence[i])
-                outline = body_polygon(v, cm, heading)
-                points.append(outline)
-                ghost = Polygon(
-                    outline,
-                    closed=True,
-                    facecolor=colour.light,
-                    edgecolor=colour.light_edge,
-                    alpha=0.6,
-                    lw=1.5,
-                    zorder=1,
-                    label=f"{key} measured rest",
-                )
-                ghost.set_gid(f"measured_rest_{key}")
-                ax.add_patch(ghost)
-                ghosts[i] = ghost
+                ghosts[i] = self._add_measured_rest(key, v, evidence[i], colour, points)
+        # the evidence on the road beyond the rest positions, drawn once
+        road: list[dict[str, Any]] = [{} for _ in range(n)]
+        shared: list[Any] = []
+        if scenario.extra_evidence is not None:
+            self._add_road_evidence(scenario, scenario.extra_evidence, road, shared, points)
         self.bodies = []
         self.wheels = []
         self.paths = []
@@ -233,7 +234,14 @@ class MotionRenderer:
         )
         self._add_secondary_marks(scenario.names)
         # the legend below the axes, so that it never hides a vehicle
-        legend = self._legend(ghosts, width)
+        # a row (or column) of entries for each kind some vehicle has, blank for the others
+        slots = [ghosts] + [[r.get(kind) for r in road] for kind in ("mark", "pose")]
+        slots = [slot for slot in slots if any(e is not None for e in slot)]
+        groups = [
+            [*(e if e is not None else _blank() for e in entries), body]
+            for *entries, body in zip(*slots, self.bodies, strict=True)
+        ]
+        legend = self._legend(groups, shared, width)
         with quiet_missing_glyphs():
             legend_px = legend.get_window_extent(self.canvas.get_renderer()).height
         margin = {k: v * dpi for k, v in _MARGIN_IN.items()}
@@ -263,25 +271,179 @@ class MotionRenderer:
         ax.grid(True, alpha=0.3)
         ax.set_title(title or (scenario.name or "post-impact motion"))
 
-    def _legend(self, ghosts: Sequence[Polygon | None], width: int) -> Legend:
-        """The legend: a column per vehicle (its measured rest above its summary) if that
-        fits the frame's width, else a row per vehicle."""
-        columns = [
-            [g, b] if g is not None else [b] for g, b in zip(ghosts, self.bodies, strict=True)
-        ]
+    def _legend(self, groups: Sequence[list[Any]], shared: Sequence[Any], width: int) -> Legend:
+        """The legend: a column per vehicle (its measured rest and road evidence above its
+        summary, ``groups``; then a column of the evidence of no one vehicle, ``shared``:
+        the point of impact) if that fits the frame's width, else a row per vehicle (or
+        the narrower of the two if neither fits). The shared column is padded with blank
+        entries."""
+        rows = len(groups[0])
+        columns = [list(g) for g in groups]
+        if shared:
+            rows = max(rows, len(shared))
+            columns = [c[:-1] + [_blank() for _ in range(rows - len(c))] + c[-1:] for c in columns]
+            columns.append([*shared, *(_blank() for _ in range(rows - len(shared)))])
         by_column = [h for column in columns for h in column]
         legend = self._place_legend(by_column, len(columns))
         if len(columns) > 2:
+            renderer = self.canvas.get_renderer()
             with quiet_missing_glyphs():
-                wide = legend.get_window_extent(self.canvas.get_renderer()).width > width
-            if wide:  # matplotlib fills columns first: entry k of every vehicle, then k + 1
+                across = legend.get_window_extent(renderer).width
+            if across > width:  # matplotlib fills columns first: entry k of each, then k + 1
                 legend.remove()
-                per_vehicle = len(columns[0])
-                by_row = [column[k] for k in range(per_vehicle) for column in columns]
-                legend = self._place_legend(by_row, per_vehicle)
+                by_row = [column[k] for k in range(rows) for column in columns]
+                legend = self._place_legend(by_row, rows)
+                with quiet_missing_glyphs():
+                    narrower = legend.get_window_extent(renderer).width <= across
+                if not narrower:
+                    legend.remove()
+                    legend = self._place_legend(by_column, len(columns))
         return legend
 
-    def _place_legend(self, handles: list[Polygon], ncol: int) -> Legend:
+    def _add_measured_rest(
+        self,
+        key: str,
+        vehicle: Any,
+        evidence: RestEvidence,
+        colour: Any,
+        points: list[NDArray[np.float64]],
+    ) -> Any:
+        """The measured rest outline (light, gid ``measured_rest_A``) where both markers
+        were measured, else a cross on the marker measured (``measured_markers_A``);
+        nothing for a vehicle whose rest was not measured. Returns its legend entry."""
+        pose = rest_pose_of(vehicle, evidence)
+        if pose is not None:
+            outline = body_polygon(vehicle, *pose)
+            points.append(outline)
+            ghost = Polygon(
+                outline,
+                closed=True,
+                facecolor=colour.light,
+                edgecolor=colour.light_edge,
+                alpha=0.6,
+                lw=1.5,
+                zorder=1,
+                label=f"{key} measured rest",
+            )
+            ghost.set_gid(f"measured_rest_{key}")
+            self.ax.add_patch(ghost)
+            return ghost
+        measured = evidence.points()
+        if not measured:
+            return None
+        xy = np.array(measured, dtype=float)
+        points.append(xy)
+        which = " and ".join(measured_marker_names(evidence))
+        (markers,) = self.ax.plot(
+            xy[:, 0],
+            xy[:, 1],
+            "x",
+            color=colour.line,
+            ms=8,
+            mew=1.5,
+            zorder=4.5,  # above the vehicles: one at rest lies on its own marker
+            label=f"{key} measured rest: {which} marker only",
+        )
+        markers.set_gid(f"measured_markers_{key}")
+        return markers
+
+    def _add_road_evidence(
+        self,
+        scenario: Scenario,
+        extra: ExtraEvidence,
+        road: list[dict[str, Any]],
+        shared: list[Any],
+        points: list[NDArray[np.float64]],
+    ) -> None:
+        """The evidence on the road after the impact, static beneath the moving vehicles:
+        the measured point of impact with its 1 sigma circle (gid ``impact_point``,
+        ``impact_point_1sigma``) or region (``impact_region``), each tyre mark thick and
+        translucent (``tyre_mark_A_K``, dashed where partial), and each pose passed as a
+        dotted outline (``pose_A_K``). Their legend entries go in ``road`` (by vehicle,
+        "mark" and "pose") and ``shared``; their points in ``points`` (the fixed limits)."""
+        ax = self.ax
+        ip = extra.impact_point
+        c = IMPACT_EVIDENCE_COLOUR
+        if ip is not None and ip.region_m is not None:
+            region = np.array(ip.region_m, dtype=float)
+            points.append(region)
+            patch = Polygon(
+                region,
+                closed=True,
+                facecolor=(*to_rgb(c), 0.10),
+                edgecolor=c,
+                lw=1.2,
+                ls="--",
+                hatch="//",
+                zorder=0.8,
+                label="impact region (measured)",
+            )
+            patch.set_gid("impact_region")
+            ax.add_patch(patch)
+            shared.append(patch)
+        elif ip is not None and ip.position_m is not None:
+            x, y = ip.position_m
+            r = ip.sigma
+            points.append(np.array([[x - r, y - r], [x + r, y + r]]))
+            circle = Circle((x, y), r, fill=False, edgecolor=c, lw=1.2, zorder=2.6)
+            circle.set_gid("impact_point_1sigma")
+            ax.add_patch(circle)
+            (marker,) = ax.plot(
+                x,
+                y,
+                marker="P",
+                ms=10,
+                color=c,
+                mec="white",
+                mew=0.8,
+                ls="none",
+                zorder=2.7,
+                label="point of impact (1σ)",
+            )
+            marker.set_gid("impact_point")
+            shared.append(marker)
+        for i, (key, vehicle) in enumerate(zip(scenario.names, scenario.vehicles, strict=True)):
+            ev = extra.vehicles.get(key)
+            if ev is None:
+                continue
+            colour = self.colours[i]
+            for k, mark in enumerate(ev.tyre_marks):
+                xy = np.array(mark.points_m, dtype=float)
+                points.append(xy)
+                wheels = ", ".join(dict.fromkeys(m.wheel for m in ev.tyre_marks))
+                s = "s" if len(ev.tyre_marks) > 1 else ""
+                (line,) = ax.plot(
+                    xy[:, 0],
+                    xy[:, 1],
+                    color=colour.face,
+                    lw=MARK_LINE_WIDTH,
+                    alpha=MARK_ALPHA,
+                    ls=PARTIAL_MARK_DASHES if mark.partial else "-",
+                    solid_capstyle="round",
+                    dash_capstyle="butt",
+                    zorder=1.2,
+                    label=f"{key} tyre mark{s} {wheels}",
+                )
+                line.set_gid(f"tyre_mark_{key}_{k}")
+                road[i].setdefault("mark", line)
+            for k, pose in enumerate(ev.poses):
+                outline = body_polygon(vehicle, pose.position_m, math.radians(pose.heading_deg))
+                points.append(outline)
+                patch = Polygon(
+                    outline,
+                    closed=True,
+                    facecolor="none",
+                    edgecolor=colour.line,
+                    lw=1.2,
+                    ls=":",
+                    zorder=1.6,
+                    label=f"{key} pose passed (measured)",
+                )
+                patch.set_gid(f"pose_{key}_{k}")
+                ax.add_patch(patch)
+                road[i].setdefault("pose", patch)
+
+    def _place_legend(self, handles: list[Any], ncol: int) -> Legend:
         return self.fig.legend(
             handles=handles,
             loc="lower center",
@@ -352,6 +514,11 @@ class MotionRenderer:
         """(column, row) of the frame pixel that shows global point (x, y)."""
         px, py = self.ax.transData.transform((x, y))
         return math.floor(px), math.floor(self.size[1] - py)
+
+
+def _blank() -> Line2D:
+    """A legend entry that shows nothing (to line the columns up)."""
+    return Line2D([], [], ls="none", label="")
 
 
 def frame_times(
