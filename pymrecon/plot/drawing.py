@@ -362,3 +362,23 @@ def contact_point(first: Vec, second: Vec) -> Vec:
     nearest = min(d for d, _ in pairs)
     tolerance = 1e-9 + 1e-6 * nearest
     return np.mean([m for d, m in pairs if d <= nearest + tolerance], axis=0)
+
+
+def impact_region_patch(region_m: Sequence[tuple[float, float]]) -> Any:
+    """The measured impact region: a hatched translucent polygon (gid ``impact_region``),
+    as the rest overlay and the video frames draw it."""
+    from matplotlib.patches import Polygon
+
+    patch = Polygon(
+        np.array(region_m, dtype=float),
+        closed=True,
+        facecolor=(*to_rgb(IMPACT_EVIDENCE_COLOUR), 0.10),
+        edgecolor=IMPACT_EVIDENCE_COLOUR,
+        lw=1.2,
+        ls="--",
+        hatch="//",
+        zorder=0.8,
+        label="impact region (measured)",
+    )
+    patch.set_gid("impact_region")
+    return patch

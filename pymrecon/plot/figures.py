@@ -45,6 +45,7 @@ from pymrecon.plot.drawing import (
     closest_pass,
     contact_point,
     impact_poses,
+    impact_region_patch,
     measured_marker_names,
     point_local,
     point_path,
@@ -742,18 +743,7 @@ def _add_impact_point(ax: Any, ip: ImpactPoint, legend: _Legend) -> None:
     the collision place lies in, hatched (``impact_region``)."""
     c = IMPACT_EVIDENCE_COLOUR
     if ip.region_m is not None:
-        region = Polygon(
-            np.array(ip.region_m, dtype=float),
-            closed=True,
-            facecolor=(*to_rgb(c), 0.10),
-            edgecolor=c,
-            lw=1.2,
-            ls="--",
-            hatch="//",
-            zorder=0.8,
-            label="impact region (measured)",
-        )
-        region.set_gid("impact_region")
+        region = impact_region_patch(ip.region_m)
         ax.add_patch(region)
         legend.add(None, region)
         return

@@ -22,7 +22,6 @@ from typing import IO, Any
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
 from matplotlib.legend import Legend
 from matplotlib.lines import Line2D
@@ -41,6 +40,7 @@ from pymrecon.plot.drawing import (
     body_polygon,
     contact_point,
     impact_poses,
+    impact_region_patch,
     measured_marker_names,
     poses_at,
     quiet_missing_glyphs,
@@ -365,20 +365,8 @@ class MotionRenderer:
         ip = extra.impact_point
         c = IMPACT_EVIDENCE_COLOUR
         if ip is not None and ip.region_m is not None:
-            region = np.array(ip.region_m, dtype=float)
-            points.append(region)
-            patch = Polygon(
-                region,
-                closed=True,
-                facecolor=(*to_rgb(c), 0.10),
-                edgecolor=c,
-                lw=1.2,
-                ls="--",
-                hatch="//",
-                zorder=0.8,
-                label="impact region (measured)",
-            )
-            patch.set_gid("impact_region")
+            points.append(np.array(ip.region_m, dtype=float))
+            patch = impact_region_patch(ip.region_m)
             ax.add_patch(patch)
             shared.append(patch)
         elif ip is not None and ip.position_m is not None:
