@@ -28,12 +28,8 @@ from pymrecon.plot.drawing import (
     pose_from_evidence,
     rest_pose_of,
 )
-from pymrecon.plot.figures import (
-    DIRECTION_ARROW_M,
-    edr_lines,
-    rest_overlay_figure,
-    save_figure,
-)
+from pymrecon.plot.evidence import DIRECTION_ARROW_M, edr_lines
+from pymrecon.plot.figures import rest_overlay_figure, save_figure
 from pymrecon.plot.video import MotionRenderer
 
 from .conftest import SCENARIOS
