@@ -110,7 +110,7 @@ def _format_simulation(data: dict[str, Any], residuals: bool = True) -> str:
             lambda v: "moving" if v["stop_time_s"] is None else f"{v['stop_time_s']:.2f}",
         )
     if "fitness_mm" in data:
-        row("rest error vs evidence mm", lambda v: f"{v['rest_error_mm']:.1f}")
+        row("rest error vs evidence mm", lambda v: f"{v['rest_error_mm']:.1f}", "rest_error_mm")
     widths = [max(len(r[c]) for r in rows) for c in range(len(rows[0]))]
     for r in rows:
         lines.append(

@@ -11,6 +11,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import tomlkit
 
 from pymrecon.cli import main
 from pymrecon.errors import InputError
@@ -268,6 +269,22 @@ def test_a_scenario_needs_some_evidence():
     none = replace(full, evidence={"A": RestEvidence(), "B": RestEvidence()})
     with pytest.raises(InputError, match="needs evidence"):
         ReconstructionProblem.from_scenario(none)
+
+
+def test_partial_rest_evidence_simulates_and_reconstructs_from_the_cli(tmp_path, capsys):
+    data = tomllib.loads((SCENARIOS / "oblique_lateral.toml").read_text())
+    del data["evidence"]["B"]
+    case = tmp_path / "case.toml"
+    case.write_text(tomlkit.dumps(data))
+    assert main(["simulate", str(case)]) == 0
+    row = next(r for r in capsys.readouterr().out.splitlines() if r.startswith("rest error"))
+    assert row.split()[-1] == "-"  # B: nothing measured
+    out = tmp_path / "run"
+    assert main(["reconstruct", str(case), "--out", str(out), "--no-uncertainty",
+                 "--population", "20", "--generations", "2", "--no-refine"]) == 0  # fmt: skip
+    result = json.loads((out / "result.json").read_text())
+    assert [r["name"] for r in result["evidence_residuals"]] == ["A.front_mm", "A.rear_mm"]
+    assert "rest_error_mm" not in result["solution"]["vehicles"]["B"]
 
 
 def test_partial_rest_evidence_reads_from_a_file():
