@@ -463,6 +463,13 @@ class _Search:
             budget=sampler.max_evaluations,
         )
         ident = identifiability(jacobians[0], names, widths)
+        unsigned = [t.name for t in problem.extra.terms if not t.signed] if problem.extra else []
+        if unsigned:
+            ident["text"].append(
+                f"Not in this linear diagnosis: {', '.join(unsigned)} (distances, flat to first "
+                "order at a close fit), so the evidence may determine more than it says; the "
+                "intervals include them."
+            )
         return summarise(problem, chain, fame, ident, speed_limits)
 
 

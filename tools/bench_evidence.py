@@ -72,14 +72,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from coverage_cases import KINDS, Case, describe, make_case  # tools/, this script's folder
+from bench_coverage import plain  # tools/, this script's folder
+from coverage_cases import KINDS, Case, describe, make_case
 
 from pymrecon.forward import simulate
 from pymrecon.inference.synthetic import extra_evidence_of, parse_items
 from pymrecon.model.evidence import (
     EDR,
     EDR_SPEED_SIGMA_KMH,
-    IMPACT_POINT_SIGMA_M,
     MARK_SIGMA_M,
     WHEELS,
     ExtraEvidence,
@@ -87,7 +87,7 @@ from pymrecon.model.evidence import (
     TyreMark,
     VehicleEvidence,
 )
-from pymrecon.model.scenario import FRAME_RATE_RANGE_HZ, Bound
+from pymrecon.model.scenario import FRAME_RATE_RANGE_HZ
 
 #: The configurations: kind to its case index for --seed 1 (chosen by --scan, see above).
 CONFIGURATIONS = ("T-bone", "parking-lot", "SUV vs city car", "offset head-on")
@@ -107,27 +107,6 @@ SETS = {
     "c": "+ A's EDR speed",
     "d": "+ the longest tyre mark",
 }
-#: The analyst knows roughly where the vehicles collided: the collision place's search
-#: bounds are a square this wide (m) about the centre of the case's own (which holds the
-#: truth, off its centre), in every set.
-COLLISION_BOX_M = 4.0
-
-
-def bench_case(index: int, seed: int) -> Case:
-    """Case ``index`` of coverage_cases (seed ``seed``) with the collision place searched
-    over a COLLISION_BOX_M square: "roughly where they collided"."""
-    case = make_case(index, seed, REST_SIGMA_M)
-    search = case.scenario.search
-    assert search is not None
-    bounds = dict(search.bounds)
-    for name in ("collision_x_m", "collision_y_m"):
-        b = bounds[name]
-        middle = 0.5 * (b.low + b.high)
-        bounds[name] = Bound(middle - 0.5 * COLLISION_BOX_M, middle + 0.5 * COLLISION_BOX_M)
-    scenario = replace(case.scenario, search=replace(search, bounds=bounds))
-    return replace(case, scenario=scenario)
-
-
 #: The search and posterior of a full run (the sampler as in tools/bench_coverage.py).
 SETTINGS: dict[str, Any] = {
     "population": 60,
@@ -147,6 +126,15 @@ QUICK: dict[str, Any] = {
 }
 #: Errors of the bench itself (the API it calls differs): stop, do not record them.
 API_ERRORS = (TypeError, AttributeError, ImportError, NameError)
+#: The uncertainty of the point of impact in set (b), stated and drawn (m, each
+#: coordinate): a gouge or a scrape, not the looser default of a debris field (0.5 m, as
+#: wide as the collision place's search bounds here, 1 m).
+IMPACT_SIGMA_M = 0.2
+
+
+def bench_case(index: int, seed: int) -> Case:
+    """Case ``index`` of coverage_cases (seed ``seed``) with the bench's rest noise."""
+    return make_case(index, seed, REST_SIGMA_M)
 
 
 def first_of_kind(kind: str) -> int:
@@ -178,12 +166,12 @@ def exact_evidence(case: Case) -> ExtraEvidence:
 
 def noisy_sets(case: Case, seed: int) -> tuple[dict[str, ExtraEvidence | None], dict[str, Any]]:
     """The extra evidence of each set (None for the rest alone) and the noise drawn: the
-    impact point by N(0, IMPACT_POINT_SIGMA_M) a coordinate, the EDR speed by
+    impact point by N(0, IMPACT_SIGMA_M (stated)) a coordinate, the EDR speed by
     N(0, EDR_SPEED_SIGMA_KMH), the mark rigidly by N(0, MARK_SIGMA_M) a coordinate. The
     draws depend on (seed, case index) alone, in a fixed order."""
     exact = exact_evidence(case)
     rng = np.random.default_rng([seed, case.index, 2])
-    d_impact = rng.normal(0.0, IMPACT_POINT_SIGMA_M, 2)
+    d_impact = rng.normal(0.0, IMPACT_SIGMA_M, 2)
     d_speed = float(rng.normal(0.0, EDR_SPEED_SIGMA_KMH))
     d_mark = rng.normal(0.0, MARK_SIGMA_M, 2)
     assert exact.impact_point is not None and exact.impact_point.position_m is not None
@@ -191,7 +179,9 @@ def noisy_sets(case: Case, seed: int) -> tuple[dict[str, ExtraEvidence | None], 
     assert a.edr is not None and a.edr.speed_kmh is not None
     (mark_key,) = [k for k, v in exact.vehicles.items() if v.tyre_marks]
     x, y = exact.impact_point.position_m
-    impact = ImpactPoint(position_m=(x + float(d_impact[0]), y + float(d_impact[1])))
+    impact = ImpactPoint(
+        position_m=(x + float(d_impact[0]), y + float(d_impact[1])), sigma_m=IMPACT_SIGMA_M
+    )
     edr = EDR(speed_kmh=round(max(a.edr.speed_kmh + d_speed, 0.0), 2))
     mark = exact.vehicles[mark_key].tyre_marks[0]
     points = tuple((px + float(d_mark[0]), py + float(d_mark[1])) for px, py in mark.points_m)
@@ -257,21 +247,6 @@ def reconstruct_set(
             q = np.percentile(u.column(name), [5.0, 50.0, 95.0])
             out["quantiles"][name] = dict(zip(("p05", "p50", "p95"), map(float, q), strict=True))
     return out
-
-
-def plain(value: Any) -> Any:
-    """JSON-ready: numpy numbers to Python ones, non-finite floats to None."""
-    if isinstance(value, dict):
-        return {str(k): plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return plain(value.tolist())
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 def run(
@@ -477,7 +452,7 @@ def table(records: list[dict[str, Any]]) -> str:
 def sigmas_text() -> str:
     return (
         f"Noise (1 sigma, drawn and stated): rest points {REST_SIGMA_M} m a coordinate; "
-        f"point of impact {IMPACT_POINT_SIGMA_M} m a coordinate; EDR speed "
+        f"point of impact {IMPACT_SIGMA_M} m a coordinate (stated: a gouge); EDR speed "
         f"{EDR_SPEED_SIGMA_KMH} km/h; tyre mark {MARK_SIGMA_M} m a coordinate (a rigid shift) "
         "- the defaults of pymrecon.model.evidence."
     )

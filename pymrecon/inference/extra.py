@@ -51,6 +51,10 @@ class Term:
     dof: int
     default_sigma: bool
     what: str
+    #: Whether its whitened components are signed, smooth through a perfect fit; a
+    #: distance that is not (a tyre mark's, a pose's closest pass, a region's) is flat to
+    #: first order there, so linear sensitivities (the identifiability) do not see it.
+    signed: bool = True
 
 
 def polygon_distance(point: tuple[float, float], polygon: tuple[tuple[float, float], ...]) -> float:
@@ -133,6 +137,7 @@ class ExtraModel:
                     "distance of the collision place from the measured point of impact"
                     if point
                     else "distance of the collision place outside the impact region",
+                    signed=point,
                 )
             )
         for key in scenario.names:
@@ -172,6 +177,7 @@ class ExtraModel:
                         m.sigma_m is None,
                         f"RMS distance of {key}'s {m.wheel} path and the mark"
                         + (" (the mark's distance to the path: partial)" if m.partial else ""),
+                        signed=False,
                     )
                 )
             for i, p in enumerate(ev.poses, 1):
@@ -184,6 +190,7 @@ class ExtraModel:
                         2,
                         p.sigma_m is None,
                         f"distance of {key}'s closest pass from the pose",
+                        signed=False,
                     )
                 )
                 terms.append(

@@ -382,3 +382,23 @@ def impact_region_patch(region_m: Sequence[tuple[float, float]]) -> Any:
     )
     patch.set_gid("impact_region")
     return patch
+
+
+def tyre_mark_line(
+    ax: Any, points: NDArray[np.float64], colour: str, partial: bool, **kw: Any
+) -> Any:
+    """A measured tyre mark as the rest overlay and the video frames draw it: thick and
+    translucent in the vehicle's ``colour``, dashed where ``partial``."""
+    (line,) = ax.plot(
+        points[:, 0],
+        points[:, 1],
+        color=colour,
+        lw=MARK_LINE_WIDTH,
+        alpha=MARK_ALPHA,
+        ls=PARTIAL_MARK_DASHES if partial else "-",
+        solid_capstyle="round",
+        dash_capstyle="butt",
+        zorder=1.2,
+        **kw,
+    )
+    return line

@@ -26,9 +26,6 @@ from pymrecon.model.evidence import (
 from pymrecon.model.scenario import Scenario
 from pymrecon.plot.drawing import (
     IMPACT_EVIDENCE_COLOUR,
-    MARK_ALPHA,
-    MARK_LINE_WIDTH,
-    PARTIAL_MARK_DASHES,
     VehicleColour,
     body_polygon,
     closest_pass,
@@ -36,6 +33,7 @@ from pymrecon.plot.drawing import (
     point_local,
     point_path,
     state_before_impact,
+    tyre_mark_line,
 )
 from pymrecon.plot.legend import Legend
 
@@ -386,17 +384,7 @@ def _add_tyre_marks(
     simulated = []
     for k, mark in enumerate(marks):
         points = np.array(mark.points_m, dtype=float)
-        (line,) = ax.plot(
-            points[:, 0],
-            points[:, 1],
-            color=colour.face,
-            lw=MARK_LINE_WIDTH,
-            alpha=MARK_ALPHA,
-            ls=PARTIAL_MARK_DASHES if mark.partial else "-",
-            solid_capstyle="round",
-            dash_capstyle="butt",
-            zorder=1.2,
-        )
+        line = tyre_mark_line(ax, points, colour.face, mark.partial)
         line.set_gid(f"tyre_mark_{key}_{k}")
         drawn.append(line)
         if motion is not None:

@@ -33,9 +33,6 @@ from pymrecon.model.evidence import ExtraEvidence
 from pymrecon.model.scenario import RestEvidence, Scenario
 from pymrecon.plot.drawing import (
     IMPACT_EVIDENCE_COLOUR,
-    MARK_ALPHA,
-    MARK_LINE_WIDTH,
-    PARTIAL_MARK_DASHES,
     WHEEL_COLOUR,
     body_polygon,
     contact_point,
@@ -46,6 +43,7 @@ from pymrecon.plot.drawing import (
     quiet_missing_glyphs,
     rest_pose_of,
     secondary_impacts,
+    tyre_mark_line,
     vehicle_colours,
     vehicle_label,
     wheel_polygons,
@@ -400,17 +398,8 @@ class MotionRenderer:
                 points.append(xy)
                 wheels = ", ".join(dict.fromkeys(m.wheel for m in ev.tyre_marks))
                 s = "s" if len(ev.tyre_marks) > 1 else ""
-                (line,) = ax.plot(
-                    xy[:, 0],
-                    xy[:, 1],
-                    color=colour.face,
-                    lw=MARK_LINE_WIDTH,
-                    alpha=MARK_ALPHA,
-                    ls=PARTIAL_MARK_DASHES if mark.partial else "-",
-                    solid_capstyle="round",
-                    dash_capstyle="butt",
-                    zorder=1.2,
-                    label=f"{key} tyre mark{s} {wheels}",
+                line = tyre_mark_line(
+                    ax, xy, colour.face, mark.partial, label=f"{key} tyre mark{s} {wheels}"
                 )
                 line.set_gid(f"tyre_mark_{key}_{k}")
                 road[i].setdefault("mark", line)
