@@ -331,7 +331,7 @@ def identifiability(
             effect = "this leaves the rest positions where they are (to first order)"
         else:
             effect = (
-                "across the whole search range this changes the rest positions by only "
+                "across the whole search range this changes the predicted evidence by only "
                 f"{format_number(value)[1:]} noise sigma{'' if value == 1.0 else 's'}"
             )
         text.append(f"Weak direction {number} (s = {_plain_number(value)}): {trade}; {effect}.")
