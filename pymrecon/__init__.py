@@ -40,6 +40,19 @@ _EXPORTS = {
     "Evaluation": "pymrecon.inference.evaluation",
     "Uncertainty": "pymrecon.inference.uncertainty",
     "Inputs": "pymrecon.forward",
+    **{
+        name: "pymrecon.model.evidence"
+        for name in (
+            "ExtraEvidence",
+            "VehicleEvidence",
+            "ImpactPoint",
+            "Direction",
+            "PathPoint",
+            "TyreMark",
+            "PassedPose",
+            "EDR",
+        )
+    },
 }
 
 __all__ = ["__version__", *_EXPORTS]

@@ -551,6 +551,9 @@ class Scenario:
     markers (a dict by name, or a sequence in the order of the vehicles); ``crush`` the
     crush of the two vehicles of the primary impact (a dict by name, or a sequence in the
     order of the pair). Internally every per-vehicle tuple is in the order of ``names``.
+    A vehicle left out of a dict of ``evidence`` has no rest measured (``RestEvidence()``).
+    ``extra_evidence`` holds the evidence beyond rest and crush (pymrecon.model.evidence):
+    each item names a vehicle of the scenario and lies within SCENE_REACH_M of the scene.
 
     Checked as a whole on construction: the measured rest markers fit each vehicle's
     marker spacing (within MARKER_SPACING_TOLERANCE) and no two rest outlines overlap
