@@ -115,6 +115,11 @@ def test_poses_on_beside_and_beyond_the_path(slide):
     _, r = tracked(start, (), poses)
     np.testing.assert_allclose(r.pose_distance_m, [0.0, 0.3, 0.0, 1.0], rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(r.pose_heading_rad, [0.0, 0.0, -0.1, 0.0], rtol=1e-9, atol=1e-12)
+    # the signed offset of the closest pass from the pose (the vehicle slides along +x)
+    np.testing.assert_allclose(
+        r.pose_offset_m, [[0.0, 0.0], [0.0, -0.3], [0.0, 0.0], [-1.0, 0.0]], atol=1e-9
+    )
+    np.testing.assert_allclose(np.hypot(*r.pose_offset_m.T), r.pose_distance_m, atol=1e-12)
 
 
 # --- against the reference, and the paths through the engine ---------------------------

@@ -71,7 +71,7 @@ POSE_STATE = np.dtype(
     [((_TITLE, "x"), np.float64)]
     + [
         (name, np.float64)
-        for name in ("y", "heading", "points", "best", "distance", "heading_diff")
+        for name in ("y", "heading", "points", "best", "distance", "heading_diff", "dx", "dy")
     ],
     align=True,
 )
@@ -227,6 +227,7 @@ class TrackResult:
     pose_distance_m: Vec  #: at the closest pass (in the pose's metric): distance
     pose_heading_rad: Vec  #: ... and heading, simulated - target, wrapped to [-pi, pi)
     path_length_m: Vec  #: length of each mark's tracked point's path (its chords)
+    pose_offset_m: Vec  #: (Q, 2) at the closest pass: its position - the target's (m)
 
 
 class Accumulators:
@@ -285,7 +286,7 @@ class Accumulators:
         mark_ms = _sample_means(self.sample_min, self.spec.sample_start)
         return _results(
             self.spec, path_ms, mark_ms, length, self.poses["distance"],
-            self.poses["heading_diff"],
+            self.poses["heading_diff"], np.stack([self.poses["dx"], self.poses["dy"]], axis=-1),
         )  # fmt: skip
 
 
@@ -303,9 +304,16 @@ def _sample_means(sample_min: NDArray[np.float64], start: NDArray[np.intp]) -> V
 
 
 def _results(
-    spec: TrackSpec, path_ms: Vec, mark_ms: Vec, length: Vec, distance: Vec, heading: Vec
+    spec: TrackSpec,
+    path_ms: Vec,
+    mark_ms: Vec,
+    length: Vec,
+    distance: Vec,
+    heading: Vec,
+    offset: Vec,
 ) -> list[TrackResult]:
-    """Results of k candidates from (k, M) mean squares and lengths, (k, Q) pose numbers."""
+    """Results of k candidates from (k, M) mean squares and lengths, (k, Q) pose numbers
+    and (k, Q, 2) pose offsets."""
     partial = spec.mark_partial[None, :]
     columns = {
         "mark_rms_m": np.where(partial, np.sqrt(mark_ms), np.sqrt(0.5 * (path_ms + mark_ms))),
@@ -314,6 +322,7 @@ def _results(
         "pose_distance_m": np.array(distance, dtype=float),
         "pose_heading_rad": np.array(heading, dtype=float),
         "path_length_m": np.array(length, dtype=float),
+        "pose_offset_m": np.array(offset, dtype=float).reshape(len(length), -1, 2),
     }
     _frozen(*columns.values())  # each result's arrays are read-only rows of these
     rows = zip(*columns.values(), strict=True)
@@ -441,6 +450,7 @@ def _track(
                 st.best = value
                 st.distance = np.sqrt(d2)
                 st.heading_diff = wrap_to_pi(e)
+                st.dx, st.dy = ex, ey
             st.x, st.y, st.heading = cx, cy, heading
             st.points += 1.0
 
@@ -559,7 +569,7 @@ def reference(spec: TrackSpec, positions: ArrayLike, headings: ArrayLike) -> Tra
         prev = np.concatenate([p[:1], p[:-1]])  # the first point: a chord of no length
         mark_ms.append(float(_segments_d2(samples, prev, p).min(axis=1).mean()))
         length.append(total)
-    distance, heading_diff = [], []
+    distance, heading_diff, offset = [], [], []
     for q in range(spec.poses):
         v = spec.pose_vehicle[q]
         tx, ty, th = spec.pose_target[q]
@@ -579,10 +589,11 @@ def reference(spec: TrackSpec, positions: ArrayLike, headings: ArrayLike) -> Tra
         best = int(np.argmin(d2 * wm + e * e * wr))  # the first of equal ones
         distance.append(math.sqrt(d2[best]))
         heading_diff.append(float(_wrap(e[best])))
+        offset.append(e_pos[best].tolist())
     return _results(
         spec, np.array([path_ms]).reshape(1, -1), np.array([mark_ms]).reshape(1, -1),
         np.array([length]).reshape(1, -1), np.array([distance]).reshape(1, -1),
-        np.array([heading_diff]).reshape(1, -1),
+        np.array([heading_diff]).reshape(1, -1), np.array([offset]).reshape(1, -1, 2),
     )[0]  # fmt: skip
 
 

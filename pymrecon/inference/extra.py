@@ -52,8 +52,9 @@ class Term:
     default_sigma: bool
     what: str
     #: Whether its whitened components are signed, smooth through a perfect fit; a
-    #: distance that is not (a tyre mark's, a pose's closest pass, a region's) is flat to
-    #: first order there, so linear sensitivities (the identifiability) do not see it.
+    #: distance that is not (a tyre mark's, a region's) is flat to first order there, so
+    #: linear sensitivities (the identifiability) do not see it. (A pose's distance has
+    #: the signed offset of the closest pass as its components.)
     signed: bool = True
 
 
@@ -190,7 +191,6 @@ class ExtraModel:
                         2,
                         p.sigma_m is None,
                         f"distance of {key}'s closest pass from the pose",
-                        signed=False,
                     )
                 )
                 terms.append(
@@ -270,7 +270,7 @@ class ExtraModel:
             for _ in ev.poses:
                 assert tracks is not None
                 r = 1000.0 * float(tracks.pose_distance_m[pose_i])
-                add(r, [r])
+                add(r, [1000.0 * float(d) for d in tracks.pose_offset_m[pose_i]])
                 h = math.degrees(float(tracks.pose_heading_rad[pose_i]))
                 add(h, [h])
                 pose_i += 1
