@@ -171,7 +171,11 @@ def _format_simulation(data: dict[str, Any], residuals: bool = True) -> str:
             + f"; force difference {c['force_mismatch_kn']:+.1f} kN"
         )
     if "fitness_mm" in data:
-        lines.append(f"Fitness (paper's evaluation function): {data['fitness_mm']:.1f} mm")
+        what = "of the rest positions" if data.get("evidence_residuals") else ""
+        lines.append(
+            f"Fitness (paper's evaluation function){' ' + what if what else ''}: "
+            f"{data['fitness_mm']:.1f} mm"
+        )
     if residuals and data.get("evidence_residuals"):
         lines.append(_format_evidence_residuals(data["evidence_residuals"], rest=False))
     return "\n".join(lines)
@@ -197,6 +201,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from pymrecon.model.scenario import FRAME_RATE_RANGE_HZ
 
     scenario = load_scenario(args.scenario)
+    # checked before anything is simulated or written
+    items = parse_items(args.with_evidence, scenario) if args.with_evidence is not None else []
     chosen: dict[str, float] = {}
     for item in args.set or []:
         name, sep, text = item.partition("=")
@@ -211,7 +217,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             raise InputError("--set", f"{name} is given twice")
         chosen[name] = value
     in_place = False
-    if args.with_evidence and not args.write_evidence:
+    if args.with_evidence is not None and not args.write_evidence:
         raise InputError("--with", "writes evidence: give it with --write-evidence FILE")
     if args.write_evidence:
         target = Path(args.write_evidence)
@@ -271,8 +277,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                 scenario.source,
             )
         extra = None
-        if args.with_evidence:
-            items = parse_items(args.with_evidence, scenario)
+        if items:
             fine = replace(
                 scenario.simulation,
                 frame_rate_hz=min(FRAME_RATE_RANGE_HZ[1], 1.0 / scenario.simulation.dt_s),

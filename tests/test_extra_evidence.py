@@ -361,3 +361,39 @@ def test_a_search_on_every_kind_resumes_to_the_uninterrupted_result(tmp_path, sc
     assert list(again.best.vector) == list(whole.best.vector)
     assert again.best.evaluation.residuals == whole.best.evaluation.residuals
     assert "A.mark1.FL_mm" in whole.best.evaluation.residual_names
+
+
+def test_writing_simulated_evidence_keeps_the_analysts_sigma(tmp_path, capsys):
+    text = (SCENARIOS / "oblique_lateral.toml").read_text()
+    base = tmp_path / "base.toml"
+    base.write_text(text.replace("[evidence]\n", "[evidence]\nsigma_m = 0.2\n", 1))
+    assert load_scenario(base).evidence[0].front_sigma_m == 0.2
+    out = tmp_path / "out.toml"
+    assert main(["simulate", str(base), "--write-evidence", str(out), "--with", "A.edr"]) == 0
+    s = load_scenario(out)
+    assert all(e.sigmas_m() == (0.2, 0.2) for e in s.evidence)
+    assert s.extra_evidence.vehicles["A"].edr is not None
+
+
+def test_a_bad_with_item_is_refused_before_anything_is_written(tmp_path, capsys):
+    out, run = tmp_path / "out.toml", tmp_path / "run"
+    base = str(SCENARIOS / "oblique_lateral.toml")
+    for items in ("A.mark=FX", "", "C.edr", "A.speed"):
+        code = main(
+            ["simulate", base, "--write-evidence", str(out), "--with", items, "--out", str(run)]
+        )
+        assert code == 2, items
+        assert not out.exists() and not run.exists(), items
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--with" in err[0], err
+
+
+def test_a_percent_tolerance_of_a_zero_reading_claims_no_exact_value():
+    from pymrecon.model.evidence import EDR, EDR_PERCENT_SIGMA_MIN_KMH
+
+    pulse = EDR(delta_v_long_kmh=-14.0, delta_v_lat_kmh=0.0, delta_v_tolerance_percent=10.0)
+    assert pulse.delta_v_sigma_kmh(0.0) == EDR_PERCENT_SIGMA_MIN_KMH
+    assert pulse.delta_v_sigma_kmh(-14.0) == pytest.approx(1.4)
+    parked = EDR(speed_kmh=0.0, speed_tolerance_percent=10.0)
+    assert parked.speed_sigma_kmh == EDR_PERCENT_SIGMA_MIN_KMH
+    assert EDR(speed_kmh=50.0, speed_tolerance_percent=3.0).speed_sigma_kmh == pytest.approx(1.5)

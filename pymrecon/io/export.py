@@ -118,7 +118,8 @@ def forward_to_dict(
         "vehicles": {},
     }
     evidence = scenario.evidence
-    errors = result.rest_error_mm(evidence) if (evidence and result.feasible) else None
+    measured = evidence is not None and any(any(e.measured) for e in evidence)
+    errors = result.rest_error_mm(evidence) if (measured and result.feasible) else None
     pair_crash = dict(zip(scenario.pair, crash.vehicles(), strict=True))
     pair_state = dict(zip(scenario.pair, result.pre_impact.states(), strict=True))
     for i, (key, vehicle) in enumerate(zip(scenario.names, scenario.vehicles, strict=True)):

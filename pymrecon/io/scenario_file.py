@@ -730,7 +730,11 @@ def write_evidence(
     head: dict[str, Any] = {"source": f"{SIMULATED_SOURCE} {__version__}{note}"}
     if sigma is not None:  # the analyst's stated uncertainty stays
         head["sigma_m"] = sigma
-    table = _evidence_table(tuple(evidence), tuple(evidence.values()), extra, 6, head)
+    # simulated rest points carry no sigma of their own: the file's [evidence] sigma_m (kept
+    # above) or the default applies to them, as the analyst set it
+    table = _evidence_table(
+        tuple(evidence), tuple(evidence.values()), extra, 6, head, rest_sigmas=False
+    )
     if "evidence" in doc:
         doc["evidence"] = table
     else:
@@ -745,6 +749,7 @@ def _evidence_table(
     extra: ExtraEvidence | None,
     digits: int | None = None,
     head: dict[str, Any] | None = None,
+    rest_sigmas: bool = True,
 ) -> Any:
     """[evidence] (``head``: its first keys) of these rest markers (by vehicle, in the
     order of ``names``) and extra evidence, every value written (sigmas too, the defaults
@@ -778,7 +783,8 @@ def _evidence_table(
             ):
                 if point is not None:
                     table.add(f"{name}_m", pt(point))
-                    table.add(f"{name}_sigma_m", sigma)
+                    if rest_sigmas:
+                        table.add(f"{name}_sigma_m", sigma)
         more = extra.vehicles.get(key) if extra is not None else None
         if more is not None:
             _add_vehicle_extra(table, more, pt)

@@ -31,6 +31,9 @@ POSE_SIGMA_DEG = 3.0  #: its heading
 EDR_SPEED_SIGMA_KMH = 2.0  #: an EDR's pre-crash speed
 EDR_DELTA_V_SIGMA_PERCENT = 10.0  #: an EDR's delta-V (49 CFR 563: +-10 %) ...
 EDR_DELTA_V_SIGMA_MIN_KMH = 1.0  #: ... but never below this
+#: The least sigma of a tolerance given in % of an EDR value (km/h): about an EDR's
+#: resolution, so that "10 %" of a recorded 0 km/h claims no exact measurement.
+EDR_PERCENT_SIGMA_MIN_KMH = 0.5
 #: Uncertainties in degrees and km/h: from almost exact to a guess.
 SIGMA_RANGE_DEG = (0.01, 90.0)
 SIGMA_RANGE_KMH = (0.01, 100.0)
@@ -246,8 +249,9 @@ class EDR:
     delta-V of the crash pulse (km/h) in the vehicle's axes as EDRs report it (SAE J211:
     longitudinal positive forward, lateral positive to the right). Tolerances are one
     standard deviation, in km/h or in % of the value (``speed_tolerance_percent``,
-    ``delta_v_tolerance_percent``); defaults: :data:`EDR_SPEED_SIGMA_KMH`, and for delta-V
-    :data:`EDR_DELTA_V_SIGMA_PERCENT` % but at least :data:`EDR_DELTA_V_SIGMA_MIN_KMH`."""
+    ``delta_v_tolerance_percent``; at least :data:`EDR_PERCENT_SIGMA_MIN_KMH`); defaults:
+    :data:`EDR_SPEED_SIGMA_KMH`, and for delta-V :data:`EDR_DELTA_V_SIGMA_PERCENT` % but at
+    least :data:`EDR_DELTA_V_SIGMA_MIN_KMH`."""
 
     speed_kmh: float | None = None
     speed_tolerance_kmh: float | None = None
@@ -284,13 +288,19 @@ class EDR:
         given = _tolerance(
             "speed", self.speed_kmh, self.speed_tolerance_kmh, self.speed_tolerance_percent
         )
-        return EDR_SPEED_SIGMA_KMH if given is None else max(given, SIGMA_RANGE_KMH[0])
+        if given is None:
+            return EDR_SPEED_SIGMA_KMH
+        if self.speed_tolerance_percent is not None:
+            return max(given, EDR_PERCENT_SIGMA_MIN_KMH)
+        return given
 
     def delta_v_sigma_kmh(self, value: float) -> float:
         if self.delta_v_tolerance_kmh is not None:
             return self.delta_v_tolerance_kmh
         if self.delta_v_tolerance_percent is not None:
-            return max(self.delta_v_tolerance_percent / 100.0 * abs(value), SIGMA_RANGE_KMH[0])
+            return max(
+                self.delta_v_tolerance_percent / 100.0 * abs(value), EDR_PERCENT_SIGMA_MIN_KMH
+            )
         return max(EDR_DELTA_V_SIGMA_PERCENT / 100.0 * abs(value), EDR_DELTA_V_SIGMA_MIN_KMH)
 
 
