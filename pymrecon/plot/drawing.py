@@ -402,3 +402,21 @@ def tyre_mark_line(
         **kw,
     )
     return line
+
+
+def pose_outline(
+    vehicle: Vehicle, pose: PassedPose, colour: str, lw: float, zorder: float, label: str
+) -> Any:
+    """A measured pose passed: the vehicle's outline there, dotted, unfilled."""
+    from matplotlib.patches import Polygon
+
+    return Polygon(
+        body_polygon(vehicle, pose.position_m, math.radians(pose.heading_deg)),
+        closed=True,
+        facecolor="none",
+        edgecolor=colour,
+        lw=lw,
+        ls=":",
+        zorder=zorder,
+        label=label,
+    )

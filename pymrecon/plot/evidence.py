@@ -32,6 +32,7 @@ from pymrecon.plot.drawing import (
     impact_region_patch,
     point_local,
     point_path,
+    pose_outline,
     state_before_impact,
     tyre_mark_line,
 )
@@ -420,15 +421,8 @@ def _add_poses(
     (``pose_A_K_simulated``)."""
     for k, pose in enumerate(poses):
         at = np.asarray(pose.position_m, dtype=float)
-        outline = Polygon(
-            body_polygon(vehicle, at, math.radians(pose.heading_deg)),
-            closed=True,
-            facecolor="none",
-            edgecolor=colour.line,
-            lw=1.4,
-            ls=":",
-            zorder=3.6,
-            label=f"{key} pose passed (measured)",
+        outline = pose_outline(
+            vehicle, pose, colour.line, 1.4, 3.6, f"{key} pose passed (measured)"
         )
         outline.set_gid(f"pose_{key}_{k}")
         ax.add_patch(outline)

@@ -39,6 +39,7 @@ from pymrecon.plot.drawing import (
     impact_poses,
     impact_region_patch,
     measured_marker_names,
+    pose_outline,
     poses_at,
     quiet_missing_glyphs,
     rest_pose_of,
@@ -404,18 +405,10 @@ class MotionRenderer:
                 line.set_gid(f"tyre_mark_{key}_{k}")
                 road[i].setdefault("mark", line)
             for k, pose in enumerate(ev.poses):
-                outline = body_polygon(vehicle, pose.position_m, math.radians(pose.heading_deg))
-                points.append(outline)
-                patch = Polygon(
-                    outline,
-                    closed=True,
-                    facecolor="none",
-                    edgecolor=colour.line,
-                    lw=1.2,
-                    ls=":",
-                    zorder=1.6,
-                    label=f"{key} pose passed (measured)",
+                patch = pose_outline(
+                    vehicle, pose, colour.line, 1.2, 1.6, f"{key} pose passed (measured)"
                 )
+                points.append(patch.get_xy())
                 patch.set_gid(f"pose_{key}_{k}")
                 ax.add_patch(patch)
                 road[i].setdefault("pose", patch)
