@@ -135,7 +135,11 @@ def _format_simulation(data: dict[str, Any], residuals: bool = True) -> str:
         for hit in hits:
             lines.append(
                 f"Secondary impact at {hit['time_s']:.2f} s: {' and '.join(hit['vehicles'])}, "
-                f"impulse {hit['impulse_ns'] / 1000:.2f} kN s"
+                + (
+                    f"impulse {hit['impulse_ns'] / 1000:.2f} kN s"
+                    if hit["impulse_ns"] >= 1.0
+                    else "touching, no impulse"  # the crushed outlines' overlap, parting
+                )
             )
         for hit in data.get("obstacle_impacts", []):
             x, y = hit["point_m"]

@@ -284,20 +284,34 @@ def marker_errors_mm(markers: Vec, evidence: Sequence[RestEvidence]) -> Vec:
     return 1000.0 * np.sqrt(np.sum(d2, axis=-1))
 
 
+#: How far (m) beyond the contact plane each crushed outline reaches: the two overlap by 1
+#: mm (one of them a face on the plane) or 2 mm, 10 to 20 times Pymunk's collision slop, so
+#: their contact is certain from the first step. Exactly touching, whether Chipmunk found
+#: it would turn on the rounding of a zero distance, and one way or the other a rest
+#: position would move by up to metres for a change of 1e-9 in the genes.
+CRUSHED_OVERLAP_M = 0.001
+
+
 def crushed_outlines(
     vehicles: tuple[Vehicle, Vehicle], crash: Crash
 ) -> tuple[tuple[tuple[float, float], ...], tuple[tuple[float, float], ...]]:
     """Each vehicle's outline after the crush (local vertices): its rectangle cut by the
     contact plane through the collision place, A keeping what lies behind the plane and B
-    what lies before it (the normal points from A into B), so the two touch and do not
-    overlap. With the contact plane a vehicle's face (the default), that vehicle keeps its
-    outline and the other loses all of its own beyond the plane: the overlap at impact, and
-    in an oblique impact a corner beside the other vehicle too (the plane is unbounded)."""
+    what lies before it (the normal points from A into B), each and
+    :data:`CRUSHED_OVERLAP_M` beyond it, so the two just overlap. With the contact plane a
+    vehicle's face (the default), that vehicle keeps its outline and the other loses all
+    of its own beyond the plane: the overlap at impact, and in an oblique impact a corner
+    beside the other vehicle too (the plane is unbounded)."""
     n = np.array([math.cos(crash.normal_angle_rad), math.sin(crash.normal_angle_rad)])
+    place = np.asarray(crash.collision_place_m, dtype=float)
     out = []
     for v, c, sign in zip(vehicles, crash.vehicles(), (1.0, -1.0), strict=True):
         local = cut_by_plane(
-            v.outline_local(), c.position_m, c.heading_rad, crash.collision_place_m, sign * n
+            v.outline_local(),
+            c.position_m,
+            c.heading_rad,
+            place + sign * CRUSHED_OVERLAP_M * n,
+            sign * n,
         )
         out.append(tuple((float(x), float(y)) for x, y in local))
     return out[0], out[1]

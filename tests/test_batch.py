@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -127,14 +129,21 @@ def test_refinement_drives_the_fitness_below_a_millimetre_on_a_paper_case():
     )
 
 
-def test_grouping_changes_results_by_rounding_only():
-    """A candidate's result is (nearly always bit for bit) the same in any space; the search
-    keeps its grouping fixed by its settings, so the worker count changes nothing."""
-    _, problem, vectors = random_candidates("oblique_lateral", 30, seed=9, spread=0.05)
+@pytest.mark.parametrize("crushed", [False, True])
+def test_grouping_changes_results_by_rounding_only(crushed):
+    """A candidate's result is the same in any space to rounding; the search keeps its
+    grouping fixed by its settings, so the worker count changes nothing. With rigid
+    outlines (the pair's contact held) nearly always bit for bit: the cells' coordinates
+    add exactly; with crushed ones Chipmunk's collision of the pair, from the first step,
+    multiplies absolute coordinates, whose rounding differs from cell to cell."""
+    scenario, _, vectors = random_candidates("oblique_lateral", 30, seed=9, spread=0.05)
+    scenario = replace(scenario, simulation=replace(scenario.simulation, crushed_outlines=crushed))
+    problem = ReconstructionProblem.from_scenario(scenario)
     whole = objectives(problem.evaluate_many(vectors))
     halves = objectives(problem.evaluate_many(vectors[:13]) + problem.evaluate_many(vectors[13:]))
-    np.testing.assert_allclose(halves, whole, rtol=0, atol=1e-6)  # mm
-    assert sum(a == b for a, b in zip(whole, halves, strict=True)) >= len(whole) - 2
+    np.testing.assert_allclose(halves, whole, rtol=0, atol=1e-5 if crushed else 1e-6)  # mm
+    if not crushed:
+        assert sum(a == b for a, b in zip(whole, halves, strict=True)) >= len(whole) - 2
 
 
 def test_shapes_joining_only_when_near_loses_no_contact(monkeypatch):

@@ -11,7 +11,7 @@ import pytest
 
 from pymrecon.core.frames import local_to_global
 from pymrecon.core.outline import cut_by_plane, outline_vertices, overlap_depth
-from pymrecon.forward import crushed_outlines, run_forward
+from pymrecon.forward import CRUSHED_OVERLAP_M, crushed_outlines, run_forward
 from pymrecon.io.scenario_file import load_scenario
 
 from .conftest import SCENARIOS
@@ -29,8 +29,9 @@ def test_a_plane_cuts_a_rectangle_into_the_part_behind_it():
 
 @pytest.mark.parametrize("name", ["oblique_lateral", "oblique_rear", "pushed_into_parked"])
 def test_crushed_outlines_touch_at_impact_and_never_drive_into_each_other(name):
-    """At the impact the rigid outlines overlap; the crushed ones do not, and in the motion
-    they never drive more than 0.1 m deeper (the rigid ones do on the lateral case)."""
+    """At the impact the rigid outlines overlap by the crush; the crushed ones only by
+    CRUSHED_OVERLAP_M (one of them a face) to twice that, and in the motion they never drive
+    more than 0.1 m deeper (the rigid ones do on the lateral case)."""
     base = load_scenario(SCENARIOS / f"{name}.toml")
     sim = replace(base.simulation, frame_rate_hz=500.0)
     depths = {}
@@ -62,7 +63,52 @@ def test_crushed_outlines_touch_at_impact_and_never_drive_into_each_other(name):
                 assert np.all(np.asarray(o).max(axis=0) <= rect.max(axis=0) + 1e-9)
             assert result.motion.never_parted == ()  # nothing is held
     assert depths[False][0] > 0.05  # the rigid outlines overlap at impact
-    assert depths[True][0] < 1e-9  # the crushed ones touch
+    # the crushed ones just overlap: their contact is certain at the first step
+    assert CRUSHED_OVERLAP_M - 1e-9 <= depths[True][0] <= 2 * CRUSHED_OVERLAP_M + 1e-9
     assert depths[True][1] - depths[True][0] < 0.1
     if name == "oblique_lateral":
         assert depths[False][1] - depths[False][0] > 0.3  # what the crushed outlines mend
+
+
+def test_crushed_motion_is_smooth_in_the_genes_and_the_same_batched_or_alone(monkeypatch):
+    """Near the truth of the lateral case (where the pair's contact is resolved at once), a
+    change of 1e-9 of each gene's range moves the objective by micrometres, and a
+    candidate's rest is the same in a batch as alone. With outlines that exactly touch
+    (no overlap) neither holds: whether Chipmunk finds the contact at the first step turns
+    on rounding, and the rests jump by up to metres."""
+    import pymrecon.forward as forward_module
+    from pymrecon.inference.problem import ReconstructionProblem
+
+    base = load_scenario(SCENARIOS / "oblique_lateral.toml")
+    scenario = replace(base, simulation=replace(base.simulation, crushed_outlines=True))
+    problem = ReconstructionProblem.from_scenario(scenario)
+    space = problem.space
+    truth = space.encode(scenario.pre_impact, scenario.impact)
+    rng = np.random.default_rng(1)
+    span = space.high - space.low
+    near = [
+        np.clip(truth + rng.normal(0, 0.02, truth.size) * span, space.low, space.high)
+        for _ in range(40)
+    ]
+    nudged = [v + 1e-9 * span * rng.standard_normal(truth.size) for v in near]
+
+    def changes(jump=False):
+        base = problem.evaluate_many([v.tolist() for v in near])
+        moved = problem.evaluate_many([v.tolist() for v in nudged])
+        alone = problem.evaluate_each([v.tolist() for v in near[:15]])
+        ok = [i for i, e in enumerate(base) if e.physical]
+        assert len(ok) >= 30
+        return (
+            max(abs(base[i].objective - moved[i].objective) for i in ok),
+            max(
+                abs(b.objective - a.objective)
+                for b, a in zip(base[:15], alone, strict=True)
+                if a.physical
+            ),
+        )
+
+    smooth, apart = changes()
+    assert smooth < 1e-3 and apart < 1e-4  # mm
+    monkeypatch.setattr(forward_module, "CRUSHED_OVERLAP_M", 0.0)  # exactly touching
+    rough, _ = changes()
+    assert rough > 1.0  # the knife edge the overlap removes

@@ -242,7 +242,7 @@ def test_a_tyre_mark_on_the_path_has_no_residual_and_one_beside_it_its_offset(co
     )
     keep = np.r_[True, np.any(np.diff(path, axis=0) != 0, axis=1)]
     path = path[keep]
-    step = max(1, len(path) // 150)
+    step = max(1, math.ceil(len(path) / 150))  # at most 150 points and the last
     whole = tuple(map(tuple, np.vstack([path[::step], path[-1:]]).tolist()))
     whole = tuple(p for i, p in enumerate(whole) if i == 0 or p != whole[i - 1])
     e = with_extra(

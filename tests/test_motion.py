@@ -156,7 +156,11 @@ def test_rest_positions_converge_as_the_step_shrinks(name):
     d1 = np.abs(rest[0.004] - rest[0.0005]).max()
     d2 = np.abs(rest[0.001] - rest[0.0005]).max()
     assert d2 < d1
-    assert np.abs(rest[0.002] - rest[0.0005]).max() < 0.05  # m
+    # first order: with the crushed outlines' contact from the first step, about 6 cm at
+    # the default 2 ms on the lateral case (1 cm with the paper's rigid outlines)
+    at_2ms = np.abs(rest[0.002] - rest[0.0005]).max()
+    assert at_2ms < 0.1  # m
+    assert d2 < 0.6 * at_2ms or at_2ms < 1e-3
 
 
 def test_time_limit_is_reported_honestly():

@@ -166,6 +166,8 @@ def test_a_crash_pair_that_never_parts_is_warned_about(scenario):
         a=VehicleState(62.0, 10.0, a.part_from_face("front", 0.35)),
         b=VehicleState(8.0, 0.0, b.part_from_face("rear", -0.20)),
     )
+    rigid = dataclasses.replace(scenario.simulation, crushed_outlines=False)  # the pair held
+    scenario = dataclasses.replace(scenario, simulation=rigid)
     spun = dataclasses.replace(
         scenario,
         pre_impact=pre,

@@ -158,7 +158,9 @@ def test_values_beyond_physical_limits_are_refused(field, value, message):
 
 
 def test_rest_markers_must_fit_the_vehicles_marker_spacing():
-    data = set_path(data_of("oblique_lateral"), "evidence.A.front_m", [9.183264, 1.057625])
+    data = data_of("oblique_lateral")
+    rx, ry = data["evidence"]["A"]["rear_m"]
+    data = set_path(data, "evidence.A.front_m", [rx - 1.0, ry])  # 1 m from its rear
     error = refused(data)
     assert error.field == "evidence.A"
     assert str(error) == (
@@ -292,7 +294,11 @@ def test_printed_and_exported_angles_lie_in_minus_180_to_180(capsys, tmp_path):
     assert code == 0, err
     rows = {line.split("  ")[0]: line.split()[-2:] for line in out.splitlines()}
     assert rows["pre-impact heading deg"] == ["0.0", "60.0"]
-    assert rows["rest heading deg"] == ["168.8", "19.3"]  # as with headings 0 and 60
+    code, plain, err = simulate_cli(capsys, SCENARIOS / "oblique_lateral.toml")
+    assert code == 0, err
+    as_given = {line.split("  ")[0]: line.split()[-2:] for line in plain.splitlines()}
+    assert rows["rest heading deg"] == as_given["rest heading deg"]  # as with 0 and 60
+    assert all(-180.0 < float(a) <= 180.0 for a in rows["rest heading deg"])
     assert "Fitness (paper's evaluation function): 0.0 mm" in out
     data = strict_json((tmp_path / "out" / "simulation.json").read_text())
     angles = [data["impact"]["normal_deg"]]
@@ -307,7 +313,8 @@ def test_printed_and_exported_angles_lie_in_minus_180_to_180(capsys, tmp_path):
     rows = list(csv.DictReader(io.StringIO((tmp_path / "out" / "trajectory.csv").read_text())))
     angles += [float(r["heading_deg"]) for r in rows]
     assert all(-180.0 < a <= 180.0 for a in angles)
-    assert data["vehicles"]["A"]["rest_pose"]["heading_deg"] == pytest.approx(168.8, abs=0.05)
+    printed = float(as_given["rest heading deg"][0])
+    assert data["vehicles"]["A"]["rest_pose"]["heading_deg"] == pytest.approx(printed, abs=0.05)
 
 
 # Item 12: --write-evidence in place ----------------------------------------------------

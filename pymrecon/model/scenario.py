@@ -364,10 +364,10 @@ class SimulationSettings:
 
     ``crushed_outlines``: after the impact each vehicle of the primary impact has the
     outline it has after the crush (its rectangle cut by the contact plane: the part
-    beyond it is crushed), so the two outlines touch without overlap and their contact is
-    Pymunk's from the first step; any second contact of the two is resolved. Without it
-    (the paper's model) they keep their rigid outlines and their contact is ignored until
-    they first part."""
+    beyond it is crushed; pymrecon.forward.crushed_outlines), so the two outlines just
+    overlap and their contact is Pymunk's from the first step; any second contact of the
+    two is resolved. Without it (the default, the paper's model) they keep their rigid
+    outlines and their contact is ignored until they first part."""
 
     dt_s: float = 0.002
     time_limit_s: float = 30.0

@@ -32,6 +32,12 @@ from pymrecon.motion.pymunk.motion_model import BodyStart
 
 #: Allowed penetration of Pymunk contacts, m (Pymunk's default 0.1 would be 10 cm).
 COLLISION_SLOP_M = 1e-4
+#: Iterations of Chipmunk's contact solver a step (its default 10). Where one body has two
+#: contacts at once (a car pinned between two others) the Gauss-Seidel solution with 10
+#: depends on the order Chipmunk takes the contacts in, which the other candidates of a
+#: batch change: a rest moved by 0.5 mm between a batch and alone. With 30 the two agree
+#: within 1e-7 m, for no measurable cost (contacts are few).
+SOLVER_ITERATIONS = 30
 #: Gap (m) between the outlines of a crash pair at which its contact goes to Pymunk.
 RELEASE_GAP_M = 1e-6
 #: A pair's shapes join Pymunk's collision detection below this gap between the outlines
@@ -395,9 +401,11 @@ class ObstacleContacts:
 
 
 def new_space() -> pymunk.Space:
-    """A space for vehicles in plan view: no gravity, a contact slop of 0.1 mm."""
+    """A space for vehicles in plan view: no gravity, a contact slop of 0.1 mm, the contact
+    solver's :data:`SOLVER_ITERATIONS`."""
     space = pymunk.Space()
     space.collision_slop = COLLISION_SLOP_M
+    space.iterations = SOLVER_ITERATIONS
     space.gravity = (0.0, 0.0)
     return space
 
