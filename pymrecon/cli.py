@@ -1,4 +1,5 @@
-"""Command line: ``pymrecon simulate``, ``pymrecon reconstruct`` and ``pymrecon render``.
+"""Command line: ``pymrecon simulate``, ``pymrecon reconstruct``, ``pymrecon study`` and
+``pymrecon render``.
 
 Bad input ends with one line on stderr naming the file, the field and the problem, and
 exit code 2; no traceback.
@@ -8,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib.util
 import json
 import logging
 import math
@@ -17,7 +19,7 @@ import sys
 import threading
 import time
 from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -556,10 +558,12 @@ def _signal_name(signum: int) -> str:
 
 
 @contextmanager
-def _signals_end_generation() -> Iterator[dict[str, int | None]]:
+def _signals_end_generation(
+    when: str = "after this generation, with a checkpoint",
+) -> Iterator[dict[str, int | None]]:
     """While inside: the first Ctrl-C or SIGTERM (what ``kill``, ``timeout`` and schedulers
-    send) asks the run to stop after the current generation (``stop["signal"]``); a second
-    one aborts at once (:class:`Aborted`)."""
+    send) asks the run to stop after the current generation (``stop["signal"]``; ``when``
+    says what it waits for); a second one aborts at once (:class:`Aborted`)."""
     stop: dict[str, int | None] = {"signal": None}
 
     def on_signal(signum: int, frame: object) -> None:
@@ -568,8 +572,7 @@ def _signals_end_generation() -> Iterator[dict[str, int | None]]:
         stop["signal"] = signum
         _end_progress_line()
         print(
-            f"pymrecon: {_signal_name(signum)}: stopping after this generation, with a "
-            "checkpoint (Ctrl-C again to abort now)",
+            f"pymrecon: {_signal_name(signum)}: stopping {when} (Ctrl-C again to abort now)",
             file=sys.stderr,
             flush=True,
         )
@@ -653,6 +656,16 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
         raise InputError("--refine-evaluations", "contradicts --no-refine: give one or the other")
     if args.force and args.resume:
         raise InputError("--force", "contradicts --resume: --force starts anew, --resume continues")
+    if args.scheduler is not None and args.workers is not None:
+        raise InputError(
+            "--workers", "contradicts --scheduler: the scheduler's workers evaluate the candidates"
+        )
+    if args.scheduler is not None:
+        from pymrecon.parallel.cluster import check_address
+
+        check_address(args.scheduler)
+    if args.workers is None:
+        args.workers = _default_workers()
     if args.workers < 1:
         raise InputError("--workers", f"must be at least 1, got {args.workers}")
     out = Path(args.out)
@@ -697,6 +710,8 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
         _warm_up(problem)  # here, before the workers start: they inherit it compiled
     largest = max(settings.population, settings.refine_population)
     workers, why = usable_workers(args.workers, largest, settings.evaluation_spaces)
+    if args.scheduler is not None:
+        workers, why = 1, ""  # the scheduler's: counted once connected
     if why:
         print(f"pymrecon: note: {why}", file=sys.stderr)
     need = estimate_memory_bytes(
@@ -758,12 +773,16 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
 
         progress = None if args.quiet else _Progress(settings.generations)
         _ACTIVE_PROGRESS[:] = [progress] if progress else []
-        with _signals_end_generation() as stop:
+        with ExitStack() as stack, _signals_end_generation() as stop:
+            runner = None
+            if args.scheduler is not None:
+                runner = _cluster_runner(stack, args.scheduler, args.quiet)
             try:
                 result = reconstruct(
                     scenario,
                     settings,
                     workers=workers,
+                    runner=runner,
                     progress=progress,
                     on_checkpoint=checkpoint,
                     resume=resume,
@@ -819,6 +838,225 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
         print(
             f"pymrecon: stopped by {_signal_name(signum)}; partial results in {out}. "
             f"Resume with: {_resume_command(args)}",
+            file=sys.stderr,
+        )
+        return 128 + int(signum)
+    return 0
+
+
+def _cluster_runner(stack: ExitStack, scheduler: str, quiet: bool) -> Any:
+    """A runner of the candidates on the cluster of the scheduler at ``scheduler`` (one
+    task per chunk of a batch, as on the process pool), its client closed with ``stack``."""
+    from pymrecon.parallel.cluster import (
+        ClusterRunner,
+        check_workers,
+        cluster_threads,
+        dask_client,
+        wait_for_workers,
+    )
+
+    client = stack.enter_context(dask_client(scheduler))
+    wait_for_workers(client)
+    check_workers(client)
+    threads = cluster_threads(client)
+    if not quiet:
+        print(
+            f"pymrecon: evaluating on the cluster at {scheduler}: {threads} worker thread(s)",
+            file=sys.stderr,
+        )
+    return ClusterRunner(client, max(1, threads))
+
+
+class _StudyProgress:
+    """A study's progress on stderr: a bar (rich) on a terminal, else a line per task; a
+    failed task always gets its line."""
+
+    def __init__(self, stream: Any = None) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        try:
+            self.tty = bool(self.stream.isatty())
+        except (AttributeError, ValueError):
+            self.tty = False
+        self.bar: Any = None
+        self.bar_task: Any = None
+        self.total = 0
+        self.done = 0
+
+    def _say(self, text: str) -> None:
+        if self.bar is not None:
+            self.bar.console.print(text, markup=False, highlight=False)
+            return
+        try:
+            self.stream.write(text + "\n")
+            self.stream.flush()
+        except (OSError, ValueError):
+            pass
+
+    def __call__(self, event: dict[str, Any]) -> None:
+        if event["event"] == "start":
+            self.total, self.done = event["total"], event["reused"]
+            if event["reused"]:
+                self._say(
+                    f"pymrecon: {event['reused']} of {self.total} tasks are done already; "
+                    f"running the other {event['todo']}"
+                )
+            if self.tty and event["todo"]:
+                from rich.console import Console
+                from rich.progress import (
+                    BarColumn,
+                    MofNCompleteColumn,
+                    Progress,
+                    TextColumn,
+                    TimeElapsedColumn,
+                    TimeRemainingColumn,
+                )
+
+                self.bar = Progress(
+                    TextColumn("study"),
+                    BarColumn(),
+                    MofNCompleteColumn(),
+                    TimeElapsedColumn(),
+                    TextColumn("left"),
+                    TimeRemainingColumn(),
+                    console=Console(file=self.stream),
+                    transient=False,
+                )
+                self.bar.start()
+                self.bar_task = self.bar.add_task("study", total=self.total, completed=self.done)
+            return
+        self.done += 1
+        record, task = event["record"], event["task"]
+        if record["status"] == "done":
+            speeds = ", ".join(
+                f"{name.removesuffix('.speed_kmh')} {value:.1f}"
+                for name, value in record["speeds"].items()
+            )
+            fitness = record["fitness_mm"]
+            text = (
+                f"task {self.done}/{self.total} {task.key} {event['label']}: {speeds} km/h, "
+                f"fitness {'-' if fitness is None else f'{fitness:.1f}'} mm, "
+                f"{record['time_s']:.1f} s on {record.get('worker', '?')}"
+            )
+        else:
+            text = f"task {self.done}/{self.total} {task.key} {event['label']}: FAILED: " + str(
+                record["reason"]
+            )
+        if self.bar is not None:
+            self.bar.update(self.bar_task, completed=self.done)
+            if record["status"] != "done":
+                self._say(text)
+        else:
+            self._say(text)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+            self.bar = None
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    from pymrecon.io.rundir import RunDirectory
+    from pymrecon.parallel.cluster import (
+        check_address,
+        check_workers,
+        cluster_threads,
+        dashboard_link,
+        dask_client,
+        wait_for_workers,
+    )
+    from pymrecon.study.plan import make_plan
+    from pymrecon.study.runner import STUDY_OUTPUTS, check_resumable, run_study
+    from pymrecon.study.spec import load_study
+    from pymrecon.study.summary import format_summary
+
+    if args.force and args.resume:
+        raise InputError("--force", "contradicts --resume: --force starts anew, --resume continues")
+    if args.scheduler is not None:
+        if args.workers is not None:
+            raise InputError(
+                "--workers", "contradicts --scheduler: the scheduler's workers run the study"
+            )
+        check_address(args.scheduler)
+    workers = args.workers if args.workers is not None else _default_workers()
+    if workers < 1:
+        raise InputError("--workers", f"must be at least 1, got {workers}")
+    study = load_study(args.study)
+    plan = make_plan(study)
+    runs = study.runs_per_draw
+    if not args.quiet:
+        print(
+            f"pymrecon: study {study.name}: {len(plan.tasks)} tasks ({len(study.scenarios)} "
+            f"scenario(s) x {study.rows} input row(s) x {runs} seed(s))",
+            file=sys.stderr,
+        )
+    keep = [study.source, *(s.path for s in study.scenarios)]
+    out = Path(args.out)
+    with RunDirectory(
+        out, force=args.force, resume=args.resume, outputs=STUDY_OUTPUTS, keep=keep
+    ) as folder:
+        if args.resume:
+            check_resumable(plan, out)  # before a cluster is started for nothing
+        with dask_client(args.scheduler, workers, allowed_failures=study.retries) as client:
+            if args.scheduler is not None:
+                wait_for_workers(client)
+                check_workers(client)
+            if not args.quiet:
+                where = args.scheduler or f"a local cluster of {workers} process(es)"
+                link = dashboard_link(client)
+                if link and importlib.util.find_spec("bokeh") is None:
+                    link += " (it shows nothing without bokeh: pip install 'bokeh>=3.1')"
+                print(
+                    f"pymrecon: running on {where}, {cluster_threads(client)} worker "
+                    f"thread(s); dashboard: {link or 'none'}",
+                    file=sys.stderr,
+                )
+            progress = None if args.quiet else _StudyProgress()
+            with _signals_end_generation("once the tasks under way are done and saved") as stop:
+                try:
+                    outcome = run_study(
+                        plan,
+                        folder,
+                        client,
+                        resume=args.resume,
+                        progress=progress,
+                        should_stop=lambda: stop["signal"] is not None,
+                        figures=not args.no_figures,
+                    )
+                except KeyboardInterrupt:
+                    if progress is not None:
+                        progress.close()
+                    print(
+                        f"pymrecon: aborted; the tasks finished so far are saved in {out}. "
+                        f"Continue with: pymrecon study {args.study} --out {out} --resume",
+                        file=sys.stderr,
+                    )
+                    raise
+                finally:
+                    if progress is not None:
+                        progress.close()
+    summary = outcome.summary
+    if args.json:
+        print(jsontext.dumps(summary, indent=2))
+    else:
+        print(format_summary(summary))
+        print("wrote " + ", ".join(str(p) for p in outcome.paths))
+    if summary["failed"]:
+        print(
+            f"pymrecon: warning: {summary['failed']} of {summary['tasks']} tasks failed: their "
+            f"reasons are in {out / 'results.csv'}"
+            + (
+                " (those lost with their workers run again with --resume)"
+                if summary["lost"]
+                else ""
+            ),
+            file=sys.stderr,
+        )
+    if outcome.interrupted:
+        signum = stop["signal"] or signal.SIGINT
+        print(
+            f"pymrecon: stopped by {_signal_name(signum)}; {summary['done'] + summary['failed']} "
+            f"of {summary['tasks']} tasks are in {out}. Continue with: pymrecon study "
+            f"{args.study} --out {out} --resume",
             file=sys.stderr,
         )
         return 128 + int(signum)
@@ -1075,9 +1313,14 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument(
         "--workers",
         type=int,
-        default=_default_workers(),
         help="processes evaluating candidates (default: the number of cores; at most the "
         "cores and the Pymunk spaces per generation); the result does not depend on it",
+    )
+    rec.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="evaluate the candidates on the Dask cluster of the scheduler at ADDRESS "
+        "(tcp://HOST:PORT) instead of local processes; the same result",
     )
     rec.add_argument("--json", action="store_true", help="print result.json instead of a summary")
     rec.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -1095,6 +1338,43 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-figures", action="store_true", help="skip convergence.png and rest_overlay.png"
     )
     rec.set_defaults(func=_cmd_reconstruct)
+
+    stu = sub.add_parser(
+        "study",
+        help="many reconstructions at once on a Dask cluster: scenarios, seeds, input draws",
+        description="Reconstruct every scenario of a study file at every input draw with "
+        "every seed, each reconstruction a task on a Dask worker, each saved as it finishes "
+        "(DIR/tasks/); then DIR/results.csv, the summary (each speed's spread across the "
+        "draws beside its posterior interval; Sobol indices with sensitivity = 'sobol') "
+        "and figures. The results do not depend on the cluster.",
+    )
+    stu.add_argument("study", help="study file (TOML)")
+    stu.add_argument("--out", required=True, metavar="DIR", help="directory for the results")
+    stu.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on the Dask cluster of the scheduler at ADDRESS (tcp://HOST:PORT); "
+        "default: a local cluster",
+    )
+    stu.add_argument(
+        "--workers",
+        type=int,
+        help="worker processes of the local cluster, one thread each (default: the cores)",
+    )
+    stu.add_argument("--json", action="store_true", help="print the summary as JSON")
+    stu.add_argument("--quiet", action="store_true", help="no progress")
+    stu.add_argument(
+        "--force", action="store_true", help="replace an earlier study's outputs in DIR"
+    )
+    stu.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the study in DIR: the tasks done are not run again",
+    )
+    stu.add_argument(
+        "--no-figures", action="store_true", help="skip study_speeds.png and study_sensitivity.png"
+    )
+    stu.set_defaults(func=_cmd_study)
 
     ren = sub.add_parser(
         "render",

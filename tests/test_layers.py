@@ -22,6 +22,10 @@ CASES = [
         "pymrecon.motion.pymunk.engine, pymrecon.forward, pymrecon.io.scenario_file",
         {"deap", "matplotlib"},
     ),
+    (  # a cluster and a study are imported only when asked for
+        "pymrecon.cli, pymrecon.reconstruction, pymrecon.parallel.runner, pymrecon.io.rundir",
+        {"dask", "distributed", "SALib"},
+    ),
 ]
 
 

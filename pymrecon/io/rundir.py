@@ -60,13 +60,11 @@ def _ours(name: str) -> bool:
     return name in (OWNER_NAME, _LOCK_FILE) or name.startswith(_PROBE_PREFIX)
 
 
-def _stale_temporary(name: str) -> bool:
+def _stale_temporary(name: str, outputs: Iterable[str] = OUTPUT_NAMES) -> bool:
     """A temporary file an interrupted write of one of the outputs left behind."""
     if not name.startswith("."):
         return False
-    return name.endswith(".tmp") or any(
-        name.startswith(f".{Path(out).stem}.") for out in OUTPUT_NAMES
-    )
+    return name.endswith(".tmp") or any(name.startswith(f".{Path(out).stem}.") for out in outputs)
 
 
 class RunDirectory:
@@ -76,6 +74,8 @@ class RunDirectory:
     (replace the earlier run) or ``resume`` (continue it); either way the earlier
     outputs are removed only when :meth:`clear_outputs` is called, once the new run is
     sure to write its own. Files in ``keep`` (the input scenario) are never removed.
+    ``outputs`` names what a run writes here (files or folders): a reconstruction's by
+    default, a study's (pymrecon.study.runner) for a study.
     """
 
     def __init__(
@@ -86,8 +86,10 @@ class RunDirectory:
         resume: bool = False,
         option: str = "--out",
         keep: Iterable[str | Path] = (),
+        outputs: Iterable[str] = OUTPUT_NAMES,
     ) -> None:
         self.path = Path(path)
+        self.outputs = tuple(outputs)
         self.force = force
         self.resume = resume
         self.option = option
@@ -232,7 +234,7 @@ class RunDirectory:
         removed = []
         for entry in self.path.iterdir():
             name = entry.name
-            if not (name in OUTPUT_NAMES or _stale_temporary(name)):
+            if not (name in self.outputs or _stale_temporary(name, self.outputs)):
                 continue
             if (keep_checkpoint and name == "checkpoint.json") or entry.resolve() in self.keep:
                 continue
