@@ -199,8 +199,8 @@ def _wrap(error: InputError, table: _Table) -> InputError:
     return error.within(table.path, table.source)
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario file."""
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The tables of a TOML file, or an InputError naming the file and what is wrong."""
     source = str(path)
     try:
         text = Path(path).read_text(encoding="utf-8")
@@ -209,10 +209,14 @@ def load_scenario(path: str | Path) -> Scenario:
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError("", f"cannot read: {exc}", source) from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError("", f"not valid TOML: {exc}", source) from None
-    return scenario_from_dict(data, source)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file."""
+    return scenario_from_dict(read_toml(path), str(path))
 
 
 def scenario_from_dict(data: dict[str, Any], source: str = "<scenario>") -> Scenario:

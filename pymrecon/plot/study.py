@@ -117,26 +117,20 @@ def sensitivity_figure(summary: dict[str, Any]) -> Figure | None:
             return np.array([table[f][key] if table[f][key] is not None else np.nan for f in names])
 
         h = 0.38
-        ax.barh(
-            y + h / 2,
-            column("ST"),
-            h,
-            xerr=column("ST_conf"),
-            color=COLOURS[1],
-            alpha=0.8,
-            capsize=2,
-            label="total (ST)",
-        )
-        ax.barh(
-            y - h / 2,
-            column("S1"),
-            h,
-            xerr=column("S1_conf"),
-            color=COLOURS[0],
-            alpha=0.8,
-            capsize=2,
-            label="first order (S1)",
-        )
+        for key, shift, colour, label in (
+            ("ST", h / 2, COLOURS[1], "total (ST)"),
+            ("S1", -h / 2, COLOURS[0], "first order (S1)"),
+        ):
+            ax.barh(
+                y + shift,
+                column(key),
+                h,
+                xerr=column(f"{key}_conf"),
+                color=colour,
+                alpha=0.8,
+                capsize=2,
+                label=label,
+            )
         ax.set_yticks(y, order, fontsize=8)
         ax.axvline(0, color="0.3", lw=0.8)
         ax.set_xlim(-0.25, 1.25)  # indices beyond are estimation noise (their bars say so)

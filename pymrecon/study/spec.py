@@ -33,7 +33,6 @@ import difflib
 import glob
 import math
 import os
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from pymrecon.errors import InputError
-from pymrecon.io.scenario_file import SEARCH_SETTINGS, load_scenario, scenario_from_dict
+from pymrecon.io.scenario_file import SEARCH_SETTINGS, read_toml, scenario_from_dict
 from pymrecon.model.scenario import GLOBAL_GENES, Scenario
 from pymrecon.model.settings import SearchSettings
 
@@ -247,16 +246,7 @@ def load_study(path: str | Path) -> Study:
     each input a number that every scenario gives or may give and does not search, each
     setting valid for every scenario."""
     source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("", "no such file", source) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError("", f"cannot read: {exc}", source) from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError("", f"not valid TOML: {exc}", source) from None
+    data = read_toml(path)
     top = _Reader(data, source)
     top.unknown()
     name = top.text("name", None) or Path(path).stem
@@ -353,8 +343,8 @@ def _scenarios(top: _Reader, base: Path) -> list[StudyScenario]:
             found.setdefault(str(file.resolve()), (Path(os.path.normpath(file)), label))
     out = []
     for file, label in found.values():
-        scenario = load_scenario(file)  # refused in its own terms: its file and field
-        data = tomllib.loads(file.read_text(encoding="utf-8"))
+        data = read_toml(file)
+        scenario = scenario_from_dict(data, str(file))  # refused in its own terms
         out.append(StudyScenario(label=label.as_posix(), path=file, data=data, scenario=scenario))
     from pymrecon.inference.problem import ReconstructionProblem
 
