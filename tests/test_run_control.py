@@ -251,6 +251,8 @@ BIG = [
     "3000",
     "--generations",
     "4",
+    "--threshold-mm",
+    "0",  # every generation (the case's first one fits within its 3 m hand-over)
     "--no-refine",
     "--no-uncertainty",
     "--workers",
@@ -261,9 +263,7 @@ BIG = [
 def without_repair(tmp_path: Path) -> Path:
     """The lateral case without the repair's redraws: its workers start at once."""
     path = tmp_path / "no_repair.toml"
-    text = LATERAL.read_text().replace(
-        "threshold_mm = 100.0", "threshold_mm = 100.0\nrepair_tries = 0"
-    )
+    text = LATERAL.read_text().replace("[search]\n", "[search]\nrepair_tries = 0\n", 1)
     assert "repair_tries = 0" in text
     path.write_text(text)
     return path

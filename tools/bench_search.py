@@ -60,8 +60,9 @@ def main() -> None:
         for seed in seeds_of(args.seeds):
             # the search alone (tools/bench_posterior.py measures the posterior)
             overrides: dict[str, Any] = {"seed": seed, "posterior": False, **dict(args.set)}
-            if args.no_refine:
+            if args.no_refine:  # the paper's GA: it alone stops below 100 mm
                 overrides["refine_evaluations"] = 0
+                overrides.setdefault("threshold_mm", 100.0)
             last: dict[str, Any] = {}
             start = time.perf_counter()
             result = reconstruct(

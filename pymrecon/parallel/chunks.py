@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from pymrecon.inference.evaluation import Evaluation
-from pymrecon.inference.problem import ReconstructionProblem
+if TYPE_CHECKING:  # the annotations only: cutting a batch needs none of the search stack
+    from pymrecon.inference.evaluation import Evaluation
+    from pymrecon.inference.problem import ReconstructionProblem
 
 #: Candidates simulated in one Pymunk space at most: a larger batch is split into more
 #: spaces (by its size alone, so the split never depends on the worker count). Bounds a
