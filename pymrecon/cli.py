@@ -682,6 +682,7 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
         from pymrecon.inference.genes import truth_outside_bounds
         from pymrecon.inference.problem import ReconstructionProblem
         from pymrecon.io.checkpoint import (
+            CHECKPOINT_INTERVAL_S,
             CHECKPOINT_NAME,
             fingerprint,
             read_checkpoint,
@@ -793,6 +794,7 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
                     should_stop=lambda: stop["signal"] is not None,
                     batch_progress=progress.batch if progress else None,
                     speed_limits=limits,
+                    checkpoint_interval_s=CHECKPOINT_INTERVAL_S,
                 )
             except KeyboardInterrupt:
                 _end_progress_line()

@@ -112,18 +112,31 @@ def drive(
     progress: Progress | None = None,
     checkpoint: Callable[[], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    checkpoint_interval_s: float = 0.0,
 ) -> bool:
     """Ask, evaluate, tell and checkpoint until ``algorithm`` is done; True when
     ``should_stop`` ended it first (asked before each step, once the algorithm has a best
-    to report: a GA's initial population is always evaluated)."""
+    to report: a GA's initial population is always evaluated). The checkpoint follows
+    every step, or with ``checkpoint_interval_s`` the steps at least that long after the
+    last checkpoint (or the start), the last step and the one before a stop: a resume
+    continues any of them to the same result, and an interruption loses at most that long
+    of work."""
+    last, pending = time.monotonic(), False
     while not algorithm.done:
         if should_stop is not None and algorithm.best is not None and should_stop():
+            if checkpoint is not None and pending:
+                checkpoint()
             return True
         entry = algorithm.tell(evaluate(algorithm.ask()))
         if progress is not None:
             progress(entry)
         if checkpoint is not None:
-            checkpoint()
+            now = time.monotonic()
+            if algorithm.done or now - last >= checkpoint_interval_s:
+                checkpoint()
+                last, pending = now, False
+            else:
+                pending = True
     return False
 
 
@@ -163,6 +176,7 @@ def reconstruct(
     should_stop: Callable[[], bool] | None = None,
     batch_progress: BatchProgress | None = None,
     speed_limits: dict[str, float] | None = None,
+    checkpoint_interval_s: float = 0.0,
 ) -> Reconstruction:
     """Search the pre-impact state whose simulated rest positions match the evidence:
     the GA, then (``settings.refine_evaluations`` > 0) a CMA-ES refinement of its best.
@@ -171,8 +185,10 @@ def reconstruct(
     ``concurrent.futures``-like executor (``executor``: a process pool, Dask's
     ``client.get_executor()``) or a :class:`pymrecon.parallel.runner.Runner`. The result
     does not depend on any of them. ``on_checkpoint`` receives a JSON-ready snapshot after
-    every generation or refinement iteration; ``resume`` continues from one, to the same
-    result as an uninterrupted run. ``should_stop`` (for Ctrl-C) ends the run after the
+    every generation or refinement iteration (with ``checkpoint_interval_s``, at most one
+    in that time, but always the last before a stop and the last of each phase; see
+    :func:`drive`); ``resume`` continues from one, to the same result as an uninterrupted
+    run. ``should_stop`` (for Ctrl-C) ends the run after the
     current generation; ``batch_progress`` hears how far the evaluation of each batch has
     got. ``workers`` is capped at the cores and at the Pymunk spaces a generation is split
     into (a warning says so). A search whose initial population holds no physical impact
@@ -199,6 +215,7 @@ def reconstruct(
             on_checkpoint,
             should_stop,
             batch_progress,
+            checkpoint_interval_s,
         )
         if phase == "posterior":
             ga = resume["ga"]  # type: ignore[index]
@@ -294,6 +311,7 @@ class _Search:
     on_checkpoint: Callable[[dict[str, Any]], None] | None
     should_stop: Callable[[], bool] | None
     batch_progress: BatchProgress | None
+    checkpoint_interval_s: float = 0.0
 
     def genetic(self, resume: dict[str, Any] | None) -> dict[str, Any]:
         """Run (or, from a GA ``state_dict``, continue) the GA; its outcome."""
@@ -313,6 +331,7 @@ class _Search:
                 if on_checkpoint is not None
                 else None,
                 should_stop=self.should_stop,
+                checkpoint_interval_s=self.checkpoint_interval_s,
             )
         except NoPhysicalCandidate as exc:
             scenario = problem.scenario
@@ -360,6 +379,7 @@ class _Search:
             progress=self.progress,
             checkpoint=checkpoint if on_checkpoint is not None else None,
             should_stop=self.should_stop,
+            checkpoint_interval_s=self.checkpoint_interval_s,
         )
         why = "interrupted" if interrupted else cma.stop_reason
         if cma.best_rank < best_rank:
@@ -437,6 +457,7 @@ class _Search:
                 state = sampler.state_dict()
                 on_checkpoint({"phase": "posterior", "ga": ga, "search": found, "posterior": state})
 
+        last = time.monotonic()  # checkpoints as drive() makes them
         while not sampler.done:
             if self.should_stop is not None and self.should_stop():
                 checkpoint()
@@ -445,7 +466,9 @@ class _Search:
             if row is not None:
                 if self.progress is not None:
                     self.progress({"phase": "posterior", **row, "ess_target": sampler.ess_target})
-                checkpoint()
+                if time.monotonic() - last >= self.checkpoint_interval_s:
+                    checkpoint()
+                    last = time.monotonic()
         names = space.names
         widths = space.high - space.low
         chain = Chain(

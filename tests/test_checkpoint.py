@@ -429,3 +429,42 @@ def test_the_cli_refuses_a_corrupt_checkpoint_in_one_line(tmp_path, capsys):
     assert err.count("\n") == 1 and "Traceback" not in err
     assert err.startswith(f"pymrecon: error: {out / CHECKPOINT_NAME}: --resume: corrupt")
     assert "ga.gen is 999" in err
+
+
+class _Steps:
+    """An algorithm of ``n`` steps that evaluates nothing (for drive's checkpoints)."""
+
+    def __init__(self, n: int) -> None:
+        self.n, self.step, self.best = n, 0, None
+
+    @property
+    def done(self) -> bool:
+        return self.step >= self.n
+
+    def ask(self) -> list:
+        return []
+
+    def tell(self, evaluations: list) -> dict:
+        self.step += 1
+        self.best = self.step
+        return {"gen": self.step}
+
+
+def test_checkpoints_at_an_interval_keep_the_last_and_the_one_at_a_stop():
+    from pymrecon.reconstruction import drive
+
+    def run(interval: float, stop_after: int | None = None) -> list[int]:
+        algorithm, saved = _Steps(10), []
+        drive(
+            algorithm,
+            lambda vectors: [],
+            checkpoint=lambda: saved.append(algorithm.step),
+            should_stop=(lambda: algorithm.step >= stop_after) if stop_after else None,
+            checkpoint_interval_s=interval,
+        )
+        return saved
+
+    assert run(0.0) == list(range(1, 11))  # every step
+    assert run(1e9) == [10]  # the last
+    assert run(1e9, stop_after=6) == [6]  # and the state a stop leaves
+    assert run(0.0, stop_after=3) == [1, 2, 3]  # nothing pending: not written twice

@@ -102,6 +102,13 @@ def fingerprint(scenario: Scenario, settings: Any) -> Fingerprint:
     return Fingerprint(_sha256(repr(content)), dataclasses.asdict(settings), genes, residuals)
 
 
+#: Seconds between the checkpoints of a reconstruction run from the command line: at most
+#: this much work is lost to a crash (a stop by signal still writes the state it stops at,
+#: and a resume continues any checkpoint to the same result). Writing one after every
+#: CMA-ES iteration (10 candidates) cost 15 % of a search.
+CHECKPOINT_INTERVAL_S = 1.0
+
+
 def write_checkpoint(path: str | Path, fingerprint_: Fingerprint, state: dict[str, Any]) -> None:
     data = {
         "format": FORMAT,
