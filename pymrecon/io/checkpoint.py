@@ -105,7 +105,8 @@ def fingerprint(scenario: Scenario, settings: Any) -> Fingerprint:
 #: Seconds between the checkpoints of a reconstruction run from the command line: at most
 #: this much work is lost to a crash (a stop by signal still writes the state it stops at,
 #: and a resume continues any checkpoint to the same result). Writing one after every
-#: CMA-ES iteration (10 candidates) cost 15 % of a search.
+#: generation and CMA-ES iteration cost 34 to 75 % of a paper case's search, each with its
+#: fsync (tools/bench_checkpoint.py).
 CHECKPOINT_INTERVAL_S = 1.0
 
 
