@@ -126,7 +126,7 @@ class _Table:
 
     def _number(self, key: str, value: Any) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.error(key, f"must be a number, got {_show(value)}")
+            raise self.error(key, f"must be a number, got {shown(value)}")
         if not math.isfinite(value):
             raise self.error(key, f"must be finite, got {value}")
         return float(value)
@@ -136,19 +136,19 @@ class _Table:
         if key not in self.data:
             return value
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(key, f"must be a whole number, got {_show(value)}")
+            raise self.error(key, f"must be a whole number, got {shown(value)}")
         return value
 
     def boolean(self, key: str) -> bool:
         value = self.raw(key)
         if not isinstance(value, bool):
-            raise self.error(key, f"must be true or false, got {_show(value)}")
+            raise self.error(key, f"must be true or false, got {shown(value)}")
         return value
 
     def text(self, key: str, default: Any = _MISSING) -> Any:
         value = self.raw(key, default)
         if key in self.data and not isinstance(value, str):
-            raise self.error(key, f"must be a string, got {_show(value)}")
+            raise self.error(key, f"must be a string, got {shown(value)}")
         return value
 
     def point(self, key: str, default: Any = _MISSING) -> Any:
@@ -156,7 +156,7 @@ class _Table:
         if key not in self.data:
             return value
         if not isinstance(value, list) or len(value) != 2:
-            raise self.error(key, f"must be [x, y] in metres, got {_show(value)}")
+            raise self.error(key, f"must be [x, y] in metres, got {shown(value)}")
         return (self._number(key, value[0]), self._number(key, value[1]))
 
     def table(self, key: str, required: bool = True) -> _Table | None:
@@ -164,7 +164,7 @@ class _Table:
         if value is None:
             return None
         if not isinstance(value, dict):
-            raise self.error(key, f"must be a table, got {_show(value)}")
+            raise self.error(key, f"must be a table, got {shown(value)}")
         return _Table(value, self.field(key), self.source)
 
     def finish(self) -> None:
@@ -187,7 +187,8 @@ class _Table:
         return self
 
 
-def _show(value: Any) -> str:
+def shown(value: Any) -> str:
+    """A value as a refusal names it: "a table", "a list of 3", else its repr."""
     if isinstance(value, dict):
         return "a table"
     if isinstance(value, list):
@@ -335,7 +336,7 @@ def _choice(t: _Table, key: str, choices: tuple[str, ...], default: Any = _MISSI
     if key not in t.data:
         return value
     if not isinstance(value, str):
-        raise t.error(key, f"must be one of {', '.join(choices)}, got {_show(value)}")
+        raise t.error(key, f"must be one of {', '.join(choices)}, got {shown(value)}")
     if value not in choices:
         close = difflib.get_close_matches(value, choices, n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
@@ -369,7 +370,7 @@ def _wheels(t: _Table) -> Wheels:
         value = t.raw(key)
         if isinstance(value, list):
             if len(value) != 2:
-                raise t.error(key, f"must be one number or [front, rear], got {_show(value)}")
+                raise t.error(key, f"must be one number or [front, rear], got {shown(value)}")
             kwargs[key] = tuple(t._number(key, v) for v in value)
         else:
             kwargs[key] = t.number(key)
@@ -434,7 +435,7 @@ def _phase_wheels(
             raise t.error(
                 name,
                 f"must be a wheel state ({', '.join(STATES)}) or {{state = ..., braking = ...}},"
-                f" got {_show(t.data[name])}",
+                f" got {shown(t.data[name])}",
             )
     return tuple(states), tuple(braking)
 
@@ -524,7 +525,7 @@ def _impact(t: _Table | None, source: str, names: tuple[str, ...]) -> ImpactMode
         if not (
             isinstance(pair, list) and len(pair) == 2 and all(isinstance(n, str) for n in pair)
         ):
-            raise t.error("pair", f'must be two vehicle names, ["A", "B"], got {_show(pair)}')
+            raise t.error("pair", f'must be two vehicle names, ["A", "B"], got {shown(pair)}')
         for name in pair:
             if name not in names:
                 raise t.error("pair", f"{name!r} is not a vehicle (vehicles: {', '.join(names)})")
@@ -668,11 +669,11 @@ def _points(t: _Table, key: str) -> list[tuple[float, float]]:
     """A list of [x, y] points (m); how many the model checks."""
     value = t.raw(key)
     if not isinstance(value, list):
-        raise t.error(key, f"must be a list of [x, y] points in metres, got {_show(value)}")
+        raise t.error(key, f"must be a list of [x, y] points in metres, got {shown(value)}")
     out = []
     for p in value:
         if not isinstance(p, list) or len(p) != 2:
-            raise t.error(key, f"must be a list of [x, y] points in metres, got {_show(p)} in it")
+            raise t.error(key, f"must be a list of [x, y] points in metres, got {shown(p)} in it")
         out.append((t._number(key, p[0]), t._number(key, p[1])))
     return out
 
@@ -683,7 +684,7 @@ def _tables(t: _Table, key: str) -> list[_Table]:
     if isinstance(value, dict):
         value = [value]
     if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
-        raise t.error(key, f"must be tables ([[{t.field(key)}]]), got {_show(value)}")
+        raise t.error(key, f"must be tables ([[{t.field(key)}]]), got {shown(value)}")
     return [_Table(v, f"{t.field(key)}[{i}]", t.source) for i, v in enumerate(value)]
 
 
@@ -766,7 +767,7 @@ def _crush(
         depths = c.raw("depths_m")
         if not isinstance(depths, list):
             raise c.error(
-                "depths_m", f"must be a list of crush depths in metres, got {_show(depths)}"
+                "depths_m", f"must be a list of crush depths in metres, got {shown(depths)}"
             )
         kwargs: dict[str, Any] = {
             "depths_m": tuple(c._number("depths_m", v) for v in depths),
@@ -799,7 +800,7 @@ def _bound(t: _Table, key: str) -> Bound:
     value = t.raw(key)
     if isinstance(value, list):
         if len(value) != 2:
-            raise t.error(key, f"must be [low, high], got {_show(value)}")
+            raise t.error(key, f"must be [low, high], got {shown(value)}")
         low, high = (t._number(key, v) for v in value)
         kwargs: dict[str, Any] = {"low": low, "high": high}
     elif isinstance(value, dict):
@@ -813,7 +814,7 @@ def _bound(t: _Table, key: str) -> Bound:
         fixed = t._number(key, value)
         kwargs = {"low": fixed, "high": fixed}
     else:
-        raise t.error(key, f"must be [low, high], a table or a number, got {_show(value)}")
+        raise t.error(key, f"must be [low, high], a table or a number, got {shown(value)}")
     try:
         return Bound(**kwargs)
     except InputError as exc:

@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from pymrecon.errors import InputError
-from pymrecon.io.scenario_file import SEARCH_SETTINGS, read_toml, scenario_from_dict
+from pymrecon.io.scenario_file import SEARCH_SETTINGS, read_toml, scenario_from_dict, shown
 from pymrecon.model.scenario import GLOBAL_GENES, Scenario
 from pymrecon.model.settings import SearchSettings
 
@@ -75,14 +75,6 @@ MAX_TASKS = 1_000_000
 MAX_SEED = (1 << 32) - 1
 #: A unit draw is kept this far from 0 and 1, where a normal's quantile is infinite.
 _UNIT_EPS = 1e-12
-
-
-def _show(value: Any) -> str:
-    if isinstance(value, dict):
-        return "a table"
-    if isinstance(value, list):
-        return f"a list of {len(value)}"
-    return repr(value)
 
 
 def _number(value: Any) -> bool:
@@ -216,7 +208,7 @@ class _Reader:
             return default
         value = self.data[key]
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(key, f"must be a whole number, got {_show(value)}")
+            raise self.error(key, f"must be a whole number, got {shown(value)}")
         if not low <= value <= high:
             raise self.error(key, f"must be within [{low}, {high}], got {value}")
         return value
@@ -226,7 +218,7 @@ class _Reader:
             return default
         value = self.data[key]
         if not isinstance(value, str):
-            raise self.error(key, f"must be a string, got {_show(value)}")
+            raise self.error(key, f"must be a string, got {shown(value)}")
         if choices and value not in choices:
             close = difflib.get_close_matches(value, choices, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else ""
@@ -323,7 +315,7 @@ def _scenarios(top: _Reader, base: Path) -> list[StudyScenario]:
     if isinstance(raw, str):
         raw = [raw]
     if not isinstance(raw, list) or not raw or not all(isinstance(p, str) for p in raw):
-        raise top.error("scenarios", f"must be a list of file names or globs, got {_show(raw)}")
+        raise top.error("scenarios", f"must be a list of file names or globs, got {shown(raw)}")
     found: dict[str, Path] = {}
     for pattern in raw:
         target = base / pattern
@@ -360,7 +352,7 @@ def _seeds(top: _Reader) -> tuple[int, ...] | None:
     if isinstance(raw, int) and not isinstance(raw, bool):
         raw = [raw]
     if not isinstance(raw, list) or not raw:
-        raise top.error("seeds", f"must be a list of whole numbers, got {_show(raw)}")
+        raise top.error("seeds", f"must be a list of whole numbers, got {shown(raw)}")
     for value in raw:
         if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_SEED:
             raise top.error(
@@ -376,7 +368,7 @@ def _inputs(top: _Reader) -> tuple[StudyInput, ...]:
     if raw is None:
         return ()
     if not isinstance(raw, dict):
-        raise top.error("inputs", f"must be a table of distributions, got {_show(raw)}")
+        raise top.error("inputs", f"must be a table of distributions, got {shown(raw)}")
     leaves: list[tuple[str, Any]] = []
 
     def walk(table: dict[str, Any], prefix: str) -> None:
@@ -410,7 +402,7 @@ def _inputs(top: _Reader) -> tuple[StudyInput, ...]:
 def _distribution(top: _Reader, key: str, value: Any) -> Distribution:
     example = "{normal = [mean, sd]} or {uniform = [low, high]}"
     if not isinstance(value, dict):
-        raise top.error(key, f"must be a distribution such as {example}, got {_show(value)}")
+        raise top.error(key, f"must be a distribution such as {example}, got {shown(value)}")
     kinds = [k for k in value if k in DISTRIBUTIONS]
     for k in value:
         if k not in DISTRIBUTIONS and k != "relative":
@@ -426,10 +418,10 @@ def _distribution(top: _Reader, key: str, value: Any) -> Distribution:
     numbers = value[kind]
     field_key = f"{key}.{kind}"
     if not isinstance(numbers, list) or len(numbers) != len(names):
-        raise top.error(field_key, f"must be [{', '.join(names)}], got {_show(numbers)}")
+        raise top.error(field_key, f"must be [{', '.join(names)}], got {shown(numbers)}")
     for n, v in zip(names, numbers, strict=True):
         if not _number(v):
-            raise top.error(field_key, f"{n} must be a finite number, got {_show(v)}")
+            raise top.error(field_key, f"{n} must be a finite number, got {shown(v)}")
     p = tuple(float(v) for v in numbers)
     if kind in ("normal", "truncnormal") and not p[1] > 0:
         raise top.error(field_key, f"the standard deviation (sd) must be > 0, got {p[1]:g}")
@@ -445,14 +437,14 @@ def _distribution(top: _Reader, key: str, value: Any) -> Distribution:
             raise top.error(field_key, "[low, high] holds none of the normal's probability")
     relative = value.get("relative", False)
     if not isinstance(relative, bool):
-        raise top.error(f"{key}.relative", f"must be true or false, got {_show(relative)}")
+        raise top.error(f"{key}.relative", f"must be true or false, got {shown(relative)}")
     return Distribution(kind, p, relative)
 
 
 def _search(top: _Reader, scenarios: list[StudyScenario]) -> dict[str, Any]:
     raw = top.data.get("search", {})
     if not isinstance(raw, dict):
-        raise top.error("search", f"must be a table of search settings, got {_show(raw)}")
+        raise top.error("search", f"must be a table of search settings, got {shown(raw)}")
     out: dict[str, Any] = {}
     for key, value in raw.items():
         field_key = f"search.{key}"
@@ -469,11 +461,11 @@ def _search(top: _Reader, scenarios: list[StudyScenario]) -> dict[str, Any]:
             hint = f"; did you mean {close[0]!r}?" if close else ""
             raise top.error(field_key, f"unknown setting{hint}")
         if kind is bool and not isinstance(value, bool):
-            raise top.error(field_key, f"must be true or false, got {_show(value)}")
+            raise top.error(field_key, f"must be true or false, got {shown(value)}")
         if kind is int and (isinstance(value, bool) or not isinstance(value, int)):
-            raise top.error(field_key, f"must be a whole number, got {_show(value)}")
+            raise top.error(field_key, f"must be a whole number, got {shown(value)}")
         if kind is float and not _number(value):
-            raise top.error(field_key, f"must be a finite number, got {_show(value)}")
+            raise top.error(field_key, f"must be a finite number, got {shown(value)}")
         out[key] = value
     for s in scenarios:
         given = dict(s.scenario.search.settings) if s.scenario.search else {}
@@ -541,7 +533,7 @@ def _with_nominal(s: StudyScenario, inputs: tuple[StudyInput, ...], source: str)
             if not _number(value):
                 raise InputError(
                     key,
-                    f"is not a number in {s.label} (it is {_show(value)}): only numbers are "
+                    f"is not a number in {s.label} (it is {shown(value)}): only numbers are "
                     "sampled",
                     source,
                 )
