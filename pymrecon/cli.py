@@ -8,6 +8,7 @@ exit code 2; no traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import importlib.util
 import json
@@ -1451,6 +1452,25 @@ class _QuietWhenClosed:
         return getattr(self._stream, name)
 
 
+#: Set when a run was aborted (a second Ctrl-C or SIGTERM): :func:`run` then ends the
+#: process at once, not waiting in the interpreter's exit for a pool's threads.
+_ABORTED = [False]
+
+
+def run() -> None:
+    """The ``pymrecon`` command: :func:`main`, then exit with its code. An aborted run ends
+    the process at once (its checkpoint and outputs are already written atomically, its
+    workers die with it), where the interpreter's exit could wait on a process pool's
+    threads."""
+    code = main()
+    if _ABORTED[0]:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     streams = sys.stdout, sys.stderr
     sys.stdout, sys.stderr = _QuietWhenClosed(sys.stdout), _QuietWhenClosed(sys.stderr)
@@ -1494,8 +1514,9 @@ def _main(argv: Sequence[str] | None) -> int:
         _end_progress_line()
         signum = getattr(exc, "signum", signal.SIGINT)
         print(f"pymrecon: aborted ({_signal_name(signum)})", file=sys.stderr)
+        _ABORTED[0] = True
         return 128 + int(signum)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run()
