@@ -18,27 +18,13 @@ import statistics
 from pathlib import Path
 from typing import Any
 
+from bench_search import override, seeds_of  # this folder's: the same --seeds and --set
+
 from pymrecon.io.scenario_file import load_scenario
 from pymrecon.reconstruction import reconstruct, settings_from_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 CASES = ("scenarios/oblique_lateral.toml", "scenarios/oblique_rear.toml")
-
-
-def seeds_of(text: str) -> list[int]:
-    if "-" in text:
-        a, b = text.split("-")
-        return list(range(int(a), int(b) + 1))
-    return [int(s) for s in text.split(",")]
-
-
-def value(text: str) -> Any:
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return {"true": True, "false": False}.get(text.lower(), text)
 
 
 def evaluations_below(logbook: tuple[dict[str, Any], ...], mm: float) -> int | None:
@@ -56,11 +42,11 @@ def evaluations_below(logbook: tuple[dict[str, Any], ...], mm: float) -> int | N
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="1-10")
-    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    ap.add_argument("--set", action="append", default=[], type=override, metavar="NAME=VALUE")
     ap.add_argument("--scenario", action="append", default=None)
     ap.add_argument("--below-mm", type=float, default=1.0)
     args = ap.parse_args()
-    overrides = {k: value(v) for k, v in (s.split("=", 1) for s in args.set)}
+    overrides = dict(args.set)
     overrides["posterior"] = False
     print(f"settings: {overrides}")
     for case in args.scenario or CASES:
