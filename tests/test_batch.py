@@ -146,15 +146,17 @@ def test_grouping_changes_results_by_rounding_only(crushed):
         assert sum(a == b for a, b in zip(whole, halves, strict=True)) >= len(whole) - 2
 
 
-def test_shapes_joining_only_when_near_loses_no_contact(monkeypatch):
-    """Shapes enter Pymunk's collision detection only while a pair is near; with them in
-    all the time (after the crash contact is released) every motion is the same."""
+def test_bodies_joining_only_when_near_lose_no_contact(monkeypatch):
+    """Bodies enter Pymunk's space only from the step that would bring a pair within 1 mm;
+    with them in it all the time (after the crash contact is released) every contact is
+    the same."""
     import pymrecon.motion.pymunk.pairs as pairs
 
     scenario, problem, vectors = random_candidates("oblique_rear", 30, seed=11, spread=0.05)
     runs = {}
-    for near_m in (pairs.NEAR_GAP_M, 1e9):
-        monkeypatch.setattr(pairs, "NEAR_GAP_M", near_m)
+    for near_m in (pairs.ENTER_GAP_M, 1e9):
+        monkeypatch.setattr(pairs, "ENTER_GAP_M", near_m)
+        monkeypatch.setattr(pairs, "LEAVE_GAP_M", 2 * near_m)
         runs[near_m] = []
         for v in vectors:
             pre, impact = problem.space.decode(v)

@@ -48,10 +48,19 @@ def links_of(partner, pair):
     return np.stack([np.asarray(partner), np.asarray(pair)], axis=-1).astype(np.intp)
 
 
-def run_kernel(constants, raw, links=None, flags=None, time_s=0.0, zone_arrays=None):
+#: release, enter and leave gaps (m), and how long a pair stays near after a contact (s)
+LIMITS = np.array([1e-6, 0.5, 1.0, 4 * DT])
+
+
+def run_kernel(
+    constants, raw, links=None, flags=None, time_s=0.0, zone_arrays=None, parted_s=None,
+    in_engine=None, limits=LIMITS,
+):  # fmt: skip
     """One kernel step of bodies in rows 0 to n - 1, body i in row i; ``links`` (n, K, 2)
-    by body, ``flags`` (P, 2) held and near by pair (default: no pairs); at ``time_s``
-    after the impact, with these friction zones (pymrecon.core.zones.pack; default none)."""
+    by body, ``flags`` (P, 2) held and near by pair (default: no pairs), ``parted_s`` when
+    each pair last stopped touching (default: never touched), ``in_engine`` the bodies in
+    the engine (default none); at ``time_s`` after the impact, with these friction zones
+    (pymrecon.core.zones.pack; default none)."""
     n = len(raw)
     out = np.zeros((n, 3))
     rest = np.zeros(n, dtype=bool)
@@ -61,9 +70,11 @@ def run_kernel(constants, raw, links=None, flags=None, time_s=0.0, zone_arrays=N
     rows = np.empty(n + len(flags), dtype=np.intp)
     counts = np.zeros(3, dtype=np.intp)
     rows_of_bodies = np.arange(n, dtype=np.intp)
+    parted_s = np.full(len(flags), -np.inf) if parted_s is None else parted_s
+    in_engine = np.zeros(n, dtype=bool) if in_engine is None else in_engine
     kernel.step(
         raw, constants, time_s, COLUMNS, out, np.zeros(n, dtype=np.intp), moving, rest,
-        rows_of_bodies, rows_of_bodies, links, flags, np.array([1e-6, 0.5, 1.0]),
+        rows_of_bodies, rows_of_bodies, links, flags, parted_s, in_engine, limits, DT,
         rows, counts, np.empty((n, 2)), *(zone_arrays or zones.pack([], [])),
         np.zeros((1, 2)), np.ones(4),
     )  # fmt: skip
@@ -189,6 +200,7 @@ def test_crash_pair_is_released_once_apart_and_shapes_follow_the_gap():
     half_a, half_b = constants["box"][0, 2], constants["box"][1, 2]
     cx_a, cx_b = constants["box"][0, 0], constants["box"][1, 0]
     raw[:, 1:3] = 0.0  # both on the x axis, headings 0
+    raw[:, 3:6] = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]  # B moves off at 2 mm a step
     links = links_of([[1], [0]], [[0], [0]])  # one pair, index 0
     flags = np.array([[True, False]])  # held, not near
     held, near = flags[:, kernel.HELD], flags[:, kernel.NEAR]
@@ -200,18 +212,58 @@ def test_crash_pair_is_released_once_apart_and_shapes_follow_the_gap():
 
     _, _, counts, _ = place(-0.3)  # overlapping: still the crash contact
     assert held.all() and not near.any() and counts[kernel.CHANGED] == 0
-    _, _, counts, rows = place(0.01)  # apart: released, and near, so shapes join
+    _, _, counts, rows = place(0.01)  # apart: released, and near (0.012 m after the step)
     assert not held.any() and near.all() and counts[kernel.CHANGED] == 1
     stopped = counts[kernel.STOPPED]
     assert rows[stopped : stopped + 1].tolist() == [0]  # the pair that changed
-    place(0.8)  # between near (0.5) and far (1.0): stays in
+    place(0.997)  # 0.999 after the step: within leave (1.0), stays in
     assert near.all()
-    place(1.2)  # beyond far: leaves
+    place(0.999)  # 1.001 after the step: beyond leave, leaves
     assert not near.any()
-    place(0.8)  # back inside far but not near: stays out
+    place(0.497)  # 0.499 after the step: within enter (0.5), but not 0.499 now
+    assert near.all()
+    place(0.8)  # between enter and leave: stays in
+    assert near.all()
+    place(1.5)
+    place(0.499)  # 0.501 after the step: out, though 0.499 now
     assert not near.any()
     place(-0.1)  # a later contact is never held again
     assert near.all() and not held.any()
+
+
+def test_a_pair_is_near_from_the_step_that_brings_it_within_the_enter_gap():
+    """Chipmunk looks for contacts where the step puts the bodies: near is decided on the
+    outlines there, as kernel.integrate moves them (closing fast, turning), and a pair
+    stays near while it touches and KEEP after."""
+    constants, raw = bodies(2, 3)
+    half_a, half_b = constants["box"][0, 2], constants["box"][1, 2]
+    cx_a, cx_b = constants["box"][0, 0], constants["box"][1, 0]
+    links = links_of([[1], [0]], [[0], [0]])
+    limits = np.array([1e-6, 0.01, 0.02, 4 * DT])
+    for closing, turn, gap in ((100.0, 0.0, 0.21), (100.0, 0.0, 0.19), (0.0, 40.0, 0.05)):
+        flags = np.array([[False, False]])
+        raw[:, 1:6] = 0.0
+        raw[0, 0] = 0.0
+        raw[1, 0] = (cx_a + half_a) + gap + half_b - cx_b
+        raw[0, 3] = closing
+        raw[1, 5] = turn  # a corner of B swings towards A
+        moved = raw.copy()
+        out = np.zeros((2, 3))
+        kernel.integrate(moved, out, constants, COLUMNS, np.arange(2), np.zeros(2, bool), DT)
+        after = kernel.outline_gap(
+            moved[0, 0], moved[0, 1], math.cos(moved[0, 2]), math.sin(moved[0, 2]), constants[0],
+            moved[1, 0], moved[1, 1], math.cos(moved[1, 2]), math.sin(moved[1, 2]), constants[1],
+        )  # fmt: skip
+        run_kernel(constants, raw, links, flags, limits=limits)
+        assert flags[0, kernel.NEAR] == (after <= 0.01), (closing, turn, gap, after)
+    assert after <= 0.01 < gap  # the turning pair came near by turning alone
+    flags = np.array([[False, True]])
+    raw[:, 3:6] = 0.0
+    raw[1, 0] += 5.0  # far apart
+    for parted, near in ((np.inf, True), (-2 * DT, True), (-5 * DT, False)):
+        flags[0, kernel.NEAR] = True
+        run_kernel(constants, raw, links, flags, parted_s=np.array([parted]), limits=limits)
+        assert flags[0, kernel.NEAR] == near
 
 
 def test_pairs_of_many_bodies_are_watched_each_and_reported_by_lower_row():
@@ -238,8 +290,8 @@ def test_pairs_of_many_bodies_are_watched_each_and_reported_by_lower_row():
     kernel.step(
         raw[order], k, 0.0, COLUMNS, np.zeros((n, 3)), np.zeros(n, dtype=np.intp),
         np.zeros(1, dtype=np.intp), np.zeros(n, dtype=bool), order, row_of, links, flags,
-        np.array([1e-6, 0.5, 1.0]), rows, counts, np.empty((n, 2)), *zones.pack([], []),
-        np.zeros((1, 2)), np.ones(4),
+        np.full(3, -np.inf), np.zeros(n, dtype=bool), LIMITS, DT, rows, counts,
+        np.empty((n, 2)), *zones.pack([], []), np.zeros((1, 2)), np.ones(4),
     )  # fmt: skip
     # (0, 1) apart by 0.01 m: released and near; (1, 2) 0.3 m: near; (0, 2) far
     assert held.tolist() == [False, False, False] and near.tolist() == [True, False, True]
@@ -267,10 +319,12 @@ def test_leaving_rows_take_the_last_row_in_their_place():
         r = expected.index(b)
         expected[r] = expected[-1]
         expected.pop()
-    live = kernel.remove_rows(leaving, 12, row_of, order, candidate, k, out, rest)
+    state = raw.copy()
+    live = kernel.remove_rows(leaving, 12, row_of, order, candidate, k, state, out, rest)
     assert live == 8 and order[:live].tolist() == expected
     assert all(row_of[b] == r for r, b in enumerate(expected)) and np.all(row_of[leaving] < 0)
     old_rows = [first_order.tolist().index(b) for b in expected]
     np.testing.assert_array_equal(out[:live], before[old_rows])
+    np.testing.assert_array_equal(state[:live], raw[old_rows])
     again, _, _, _ = run_kernel(k[:live], raw[old_rows])
     np.testing.assert_array_equal(again, before[old_rows])

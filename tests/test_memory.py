@@ -116,25 +116,32 @@ def test_resident_memory_stays_flat_over_batches(lateral):
 
 
 @pytest.mark.parametrize("mirrored", [True, False])
-def test_leaving_bodies_keep_every_row_in_chipmunk_order(lateral, monkeypatch, mirrored):
-    """Whether the rows follow Chipmunk's removal themselves or read its order again, every
-    remaining row is the body Chipmunk holds there, and the results are bit for bit the
-    same."""
-    _, problem, _, vectors = lateral
-    vectors = vectors[:80]
+def test_the_bodies_in_the_space_are_kept_in_chipmunk_order(monkeypatch, mirrored):
+    """Whether the list of the bodies in Pymunk's space follows Chipmunk's removal itself or
+    reads its order again, it is the order Chipmunk holds them in (that of its batched reads
+    and writes) after every removal, and the results are bit for bit the same. The rows of
+    the stepper's own state stay packed: its first ``live`` rows are the candidates left."""
+    _, problem, _, vectors = physical("oblique_rear", 80, seed=3)  # most touch again
     expected = problem.evaluate_many(vectors)
     checked = []
 
     class Checked(Stepper):
+        def _sync_engine(self):  # after every join or leave, removals included
+            super()._sync_engine()
+            actual = space_order(self.pairs.space, self.pairs.space_bodies())
+            assert self.pairs.engine == actual.tolist()
+            in_space.append(len(actual))
+
         def remove(self, rows):
             super().remove(rows)
-            space_bodies = [body for body, _ in self.pairs.bodies]
-            actual = space_order(self.pairs.space, space_bodies)
-            assert self.order[: self.live].tolist() == actual.tolist()
-            assert self.candidate[: self.live].tolist() == (actual // 2).tolist()
+            live = self.order[: self.live]
+            assert sorted(live.tolist()) == sorted(set(live.tolist()))
+            assert np.all(self._row_of[live] == np.arange(self.live))
+            assert self.candidate[: self.live].tolist() == (live // 2).tolist()
             checked.append(self.live)
 
+    in_space = []
     monkeypatch.setattr(chipmunk, "removal_mirrored", lambda: mirrored)
     monkeypatch.setattr(pymrecon.motion.pymunk.batched, "Stepper", Checked)
     assert problem.evaluate_many(vectors) == expected
-    assert len(checked) > 20
+    assert len(checked) > 20 and sum(in_space) > 50

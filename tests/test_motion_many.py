@@ -125,11 +125,13 @@ def test_a_car_pushed_into_a_parked_van():
     assert np.linalg.norm(m.rest_position_m[2] - starts[2].position_m) > 0.5
 
 
-def test_a_held_pair_beside_a_third_body_is_not_pushed_apart():
+def test_a_held_pair_beside_a_third_body_is_not_pushed_apart(monkeypatch):
     """A crash pair at rest, overlapping, with a third car sliding past close by: every
-    shape is in the collision detection (each is near the third), but the held pair's
-    shared filter group keeps Pymunk from resolving its overlap. Without the group, Pymunk
-    pushes the pair apart (the control)."""
+    shape is in the collision detection (each is near the third: here within 0.5 m), but
+    the held pair's shared filter group keeps Pymunk from resolving its overlap. Without
+    the group, Pymunk pushes the pair apart (the control)."""
+    monkeypatch.setattr(pairs, "ENTER_GAP_M", 0.5)
+    monkeypatch.setattr(pairs, "LEAVE_GAP_M", 1.0)
     starts = [
         start(CAR, 0.0, 0.0),
         start(CAR, 4.0, 0.3),  # 0.4 m overlap with the first

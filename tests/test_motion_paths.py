@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pymunk
 import pytest
 
 from pymrecon.model.scenario import SimulationSettings
@@ -110,3 +111,45 @@ def test_a_failing_probe_falls_back(monkeypatch):
     monkeypatch.undo()
     assert chipmunk.direct_ok() is True
     assert np.all(np.asarray(chipmunk.batch_layout()[0]) >= 0)
+
+
+def test_the_kernel_integrates_a_free_body_bit_for_bit_as_chipmunk_does():
+    """kernel.integrate is Chipmunk's integration of a body with no contact (position with
+    the velocity of the step before, then velocity with the force), to the last bit, over
+    many steps of varied forces, velocities and zeros of either sign: a body out of the
+    space moves exactly as it would in it."""
+    from pymrecon.core import kernel
+    from pymrecon.motion.pymunk.pairs import new_space
+
+    rng = np.random.default_rng(5)
+    n, dt = 12, 0.002
+    mass, moment = rng.uniform(800, 2500, n), rng.uniform(1000, 5000, n)
+    raw = np.column_stack(
+        [rng.uniform(2.0**20, 2.0**21, (n, 2)), rng.uniform(-7, 7, n), rng.normal(0, 9, (n, 3))]
+    )
+    raw[0, 3:6] = [0.0, -0.0, 0.0]  # at rest, a negative zero among its velocities
+    constants = np.zeros(n, dtype=[("inverse_mass", float), ("inverse_inertia", float)])
+    constants["inverse_mass"], constants["inverse_inertia"] = 1.0 / mass, 1.0 / moment
+    space = new_space()
+    bodies = []
+    for i in range(n):
+        body = pymunk.Body(float(mass[i]), float(moment[i]))
+        body.position = (raw[i, 0], raw[i, 1])
+        body.angle = raw[i, 2]
+        body.velocity = (raw[i, 3], raw[i, 4])
+        body.angular_velocity = raw[i, 5]
+        space.add(body)
+        bodies.append(body)
+    columns = np.array([0, 1, 2, 3, 4, 5, 0, 1, 2], dtype=np.intp)
+    for step in range(200):
+        out = rng.normal(0, 5000, (n, 3))
+        out[0] = [0.0, -0.0, 0.0]
+        out[1, 0] = -0.0
+        for body, (fx, fy, torque) in zip(bodies, out.tolist(), strict=True):
+            body.force = (fx, fy)
+            body.torque = torque
+        space.step(dt)
+        kernel.integrate(raw, out, constants, columns, np.arange(n), np.zeros(n, bool), dt)
+        chipmunk_state = [(*b.position, b.angle, *b.velocity, b.angular_velocity) for b in bodies]
+        bits = np.array(chipmunk_state).view(np.uint64)  # signs of zeros included
+        np.testing.assert_array_equal(raw.view(np.uint64), bits, err_msg=f"step {step}")

@@ -6,14 +6,17 @@ One call of :func:`step` per step does, for every body of a space, what
 forces of the body's tyre model (pymrecon.core.tyre_models) and the aerodynamic terms. It
 also watches every pair of bodies that may touch: the gap between their rectangular
 outlines decides when a held crash contact is released and when the pair needs its
-shapes in the engine's collision detection at all. :func:`remove_rows` keeps the rows of
-its arrays in the engine's order when bodies leave (no new layout of them all).
+shapes in the engine's collision detection at all. :func:`integrate` steps the bodies the
+engine does not hold (those no other body is near: no contact is possible within the
+step), exactly as the engine would. :func:`remove_rows` keeps the rows of its arrays packed
+when bodies leave (no new layout of them all).
 
 Two kinds of data, kept apart. The *motion model* is frozen: one record of constants a
 body (:func:`constants_dtype`: the chassis fields below, then its tyre model's), built once
-and never written. The *state* is what the engine integrates and the kernel reads each
-step: x, y, angle, vx, vy, omega a body (the columns ``columns[READ]`` of ``raw``), with the
-kernel's own bookkeeping (rest, held and near flags) beside it.
+and never written. The *state* is what is integrated (by :func:`integrate`, or by the engine
+while a body is in it) and the kernel reads each step: x, y, angle, vx, vy, omega a body
+(the columns ``columns[READ]`` of ``raw``), with the kernel's own bookkeeping (rest, held
+and near flags, which bodies the engine holds) beside it.
 
 Numpy alone spent most of a step on the overhead of some forty small array calls;
 compiled, the kernel costs less than Pymunk's own step. Plain IEEE arithmetic (no
@@ -42,6 +45,8 @@ CHASSIS_FIELDS = (
     ("box", (4,)),  #: the outline: centre x, y (body axes), half length, half width, m
     ("wheels", (4, 2)),  #: FL, FR, RL, RR wheel contact points (x, y), body axes, m
     ("mu", ()),  #: the road's tyre-road friction (a friction zone's is relative to it)
+    ("inverse_mass", ()),  #: 1 / mass, 1/kg (as Chipmunk keeps it: :func:`integrate`)
+    ("inverse_inertia", ()),  #: 1 / yaw moment of inertia, 1/(kg m^2)
 )
 
 #: Names the chassis fields in the record type with a digest of this file and of the tyre
@@ -76,6 +81,10 @@ READ, WRITE = slice(0, 6), slice(6, 9)
 #: The last axis of ``links`` (the other body, the pair) and of ``flags`` (held, near).
 OTHER, PAIR = 0, 1
 HELD, NEAR = 0, 1
+#: Slots of :func:`step`'s ``limits``: the gap that releases a held pair, the gaps a step
+#: must bring a pair's outlines within to make it near and leave them beyond to make it
+#: no longer near (m), and how long after its last contact ended a pair stays near (s).
+RELEASE, ENTER, LEAVE, KEEP = 0, 1, 2, 3
 
 
 @njit(cache=True, nogil=True)
@@ -112,6 +121,42 @@ def outline_gap(
 
 
 @njit(cache=True, nogil=True)
+def _radius(k: Any) -> float:
+    """How far a body's rectangle reaches from its centre (its farthest corner), m."""
+    return np.hypot(abs(k.box[0]) + k.box[2], abs(k.box[1]) + k.box[3])
+
+
+@njit(cache=True, nogil=True)
+def next_gap_within(
+    gap: float, limit: float, raw: NDArray[np.float64], i: int, j: int,
+    constants: NDArray[Any], columns: NDArray[np.intp], dt: float,
+) -> bool:  # fmt: skip
+    """Whether the outlines of rows i and j (``gap`` apart now) are at most ``limit`` apart
+    where the step puts them, x + (v + 0) dt and angle + (omega + 0) dt as
+    :func:`integrate` and Chipmunk move a body (Chipmunk then looks for contacts there).
+    First the bound: no point of an outline moves more than (|v| + |omega| r) dt relative
+    to the other's, r its farthest corner; only a pair within it takes the exact test."""
+    vx, vy, w = columns[3], columns[4], columns[5]
+    reach = (
+        np.hypot(raw[i, vx] - raw[j, vx], raw[i, vy] - raw[j, vy])
+        + abs(raw[i, w]) * _radius(constants[i])
+        + abs(raw[j, w]) * _radius(constants[j])
+    )
+    if gap - reach * dt > limit:
+        return False
+    x, y, a = columns[0], columns[1], columns[2]
+    ai = raw[i, a] + (raw[i, w] + 0.0) * dt
+    aj = raw[j, a] + (raw[j, w] + 0.0) * dt
+    after = outline_gap(
+        raw[i, x] + (raw[i, vx] + 0.0) * dt, raw[i, y] + (raw[i, vy] + 0.0) * dt,
+        np.cos(ai), np.sin(ai), constants[i],
+        raw[j, x] + (raw[j, vx] + 0.0) * dt, raw[j, y] + (raw[j, vy] + 0.0) * dt,
+        np.cos(aj), np.sin(aj), constants[j],
+    )  # fmt: skip
+    return after <= limit
+
+
+@njit(cache=True, nogil=True)
 def step(
     raw: NDArray[np.float64],
     constants: NDArray[Any],
@@ -125,7 +170,10 @@ def step(
     row_of: NDArray[np.intp],
     links: NDArray[np.intp],
     flags: NDArray[np.bool_],
-    gaps_m: NDArray[np.float64],
+    parted_s: NDArray[np.float64],
+    in_engine: NDArray[np.bool_],
+    limits: NDArray[np.float64],
+    dt: float,
     rows: NDArray[np.intp],
     counts: NDArray[np.intp],
     axes: NDArray[np.float64],
@@ -150,16 +198,22 @@ def step(
     (-1: none present).
 
     Pairs: ``links[b, s]`` (B, K, 2) is (OTHER, PAIR): a body that body b may touch (-1: a
-    free slot) and the pair they form, a row of ``flags`` (P, 2), its HELD and NEAR flags
-    (pairs never move). For each pair with both bodies present: while held (the crash
-    contact, ignored), it is released once the outlines are more than ``gaps_m[0]`` apart;
-    once released, near says whether the pair's shapes should be in the collision
-    detection: from a gap below ``gaps_m[1]`` until one above ``gaps_m[2]``. Pairs are
-    visited by their lower row, then by slot.
+    free slot) and the pair they form, a row of ``flags`` (P, 2), its HELD and NEAR flags,
+    and of ``parted_s`` (P,), when its last contact in the engine ended (-inf: it never
+    touched, inf: it touches now; the caller keeps it). Pairs never move. For each pair
+    with both bodies present: while held (the crash contact, ignored), it is released once
+    the outlines are more than ``limits[RELEASE]`` apart; once released, near says whether
+    the pair's bodies should be in the engine (its collision detection): while it touches
+    and ``limits[KEEP]`` s after (the engine may still hold the contact's impulses), and
+    else from the step that would bring the outlines within ``limits[ENTER]`` until the
+    one that would leave them more than ``limits[LEAVE]`` apart
+    (:func:`next_gap_within`, steps of ``dt`` s). Pairs are visited by their lower row,
+    then by slot.
 
     ``counts[DONE]``: candidates present with every body at rest. The first
-    ``counts[STOPPED]`` entries of ``rows`` are rows of bodies at rest whose velocity is not
-    yet zero (the caller zeroes it), the next ``counts[CHANGED]`` the pairs whose held
+    ``counts[STOPPED]`` entries of ``rows`` are rows of bodies at rest whose velocity was
+    not yet zero and that are in the engine (``in_engine[body]``: the caller zeroes it
+    there too), the next ``counts[CHANGED]`` the pairs whose held
     or near flag changed, in the order visited (``rows`` holds N + the pairs). ``axes``
     (N, 2) is scratch.
     """
@@ -186,8 +240,12 @@ def step(
             out[i, fy_col] = 0.0
             out[i, torque_col] = 0.0
             if vx != 0.0 or vy != 0.0 or omega != 0.0:
-                rows[stopped] = i
-                stopped += 1
+                raw[i, columns[3]] = 0.0
+                raw[i, columns[4]] = 0.0
+                raw[i, columns[5]] = 0.0
+                if in_engine[order[i]]:
+                    rows[stopped] = i
+                    stopped += 1
             continue
         moving[c] += 1
         u = cos * vx + sin * vy  # body axes
@@ -220,10 +278,15 @@ def step(
             )  # fmt: skip
             p = links[b, s, PAIR]
             was_held, was_near = flags[p, HELD], flags[p, NEAR]
-            if was_held and gap > gaps_m[0]:
+            if was_held and gap > limits[RELEASE]:
                 flags[p, HELD] = False
-            if not flags[p, HELD]:
-                flags[p, NEAR] = gap <= (gaps_m[2] if was_near else gaps_m[1])
+            if flags[p, HELD]:
+                pass
+            elif time_s - parted_s[p] <= limits[KEEP]:
+                flags[p, NEAR] = True
+            else:
+                limit = limits[LEAVE] if was_near else limits[ENTER]
+                flags[p, NEAR] = next_gap_within(gap, limit, raw, i, j, constants, columns, dt)
             if flags[p, HELD] != was_held or flags[p, NEAR] != was_near:
                 rows[stopped + changed] = p
                 changed += 1
@@ -238,6 +301,39 @@ def step(
 
 
 @njit(cache=True, nogil=True)
+def integrate(
+    raw: NDArray[np.float64],
+    out: NDArray[np.float64],
+    constants: NDArray[Any],
+    columns: NDArray[np.intp],
+    order: NDArray[np.intp],
+    in_engine: NDArray[np.bool_],
+    dt: float,
+) -> None:
+    """One step of every body of ``raw`` not in the engine (``in_engine[order[r]]`` False)
+    under the forces :func:`step` wrote to ``out``: Chipmunk's integration of a free body
+    (cpBodyUpdatePosition, then cpBodyUpdateVelocity, no gravity, damping 1), the same
+    operations in the same order, so a body gets here bit for bit the state Chipmunk would
+    give it. The position moves with the velocity of the step before, then the velocity
+    takes the force: x += (v + 0) dt, v += (0 + f / m) dt, as Chipmunk adds its zero bias
+    velocity and zero gravity (which turn a -0.0 into +0.0)."""
+    x_col, y_col, a_col = columns[0], columns[1], columns[2]
+    vx_col, vy_col, w_col = columns[3], columns[4], columns[5]
+    fx_col, fy_col, torque_col = columns[6], columns[7], columns[8]
+    for i in range(raw.shape[0]):
+        if in_engine[order[i]]:
+            continue
+        k = constants[i]
+        vx, vy, omega = raw[i, vx_col], raw[i, vy_col], raw[i, w_col]
+        raw[i, x_col] = raw[i, x_col] + (vx + 0.0) * dt
+        raw[i, y_col] = raw[i, y_col] + (vy + 0.0) * dt
+        raw[i, a_col] = raw[i, a_col] + (omega + 0.0) * dt
+        raw[i, vx_col] = vx + (0.0 + out[i, fx_col] * k.inverse_mass) * dt
+        raw[i, vy_col] = vy + (0.0 + out[i, fy_col] * k.inverse_mass) * dt
+        raw[i, w_col] = omega + out[i, torque_col] * k.inverse_inertia * dt
+
+
+@njit(cache=True, nogil=True)
 def remove_rows(
     bodies: NDArray[np.intp],
     live: int,
@@ -245,16 +341,17 @@ def remove_rows(
     order: NDArray[np.intp],
     candidate: NDArray[np.intp],
     constants: NDArray[Any],
+    raw: NDArray[np.float64],
     out: NDArray[np.float64],
     rest: NDArray[np.bool_],
 ) -> int:
     """The rows of a space's first ``live`` bodies after ``bodies`` leave it, one by one in
-    that order, as Chipmunk keeps its body array: the last body takes the place of each
-    one leaving (O(1) a body, nothing else moves). Returns the rows left.
+    that order: the last body takes the place of each one leaving (O(1) a body, nothing
+    else moves). Returns the rows left.
 
     ``row_of`` (body to row, -1: gone) and ``order`` (row to body) follow; so do the rows
-    of the other arrays, the per-row arguments of :func:`step` (pairs are kept by body, so
-    a pair with a body gone is skipped by ``row_of``).
+    of the other arrays, the per-row arguments of :func:`step` and :func:`integrate` (pairs
+    are kept by body, so a pair with a body gone is skipped by ``row_of``).
     """
     for b in bodies:
         r = row_of[b]
@@ -264,6 +361,7 @@ def remove_rows(
             row_of[order[r]] = r
             candidate[r] = candidate[last]
             constants[r] = constants[last]
+            raw[r, :] = raw[last, :]
             out[r, :] = out[last, :]
             rest[r] = rest[last]
         row_of[b] = -1

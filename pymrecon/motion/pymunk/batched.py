@@ -22,7 +22,7 @@ same bit for bit (tests/test_batch.py, tests/test_motion_many.py).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,16 +32,18 @@ from numpy.typing import NDArray
 from pymrecon.core.tracks import Accumulators, TrackResult, TrackSpec
 from pymrecon.core.tyre_models import TyreModel
 from pymrecon.model.scenario import Scene, SimulationSettings
-from pymrecon.motion.pymunk.chipmunk import space_order, static_bodies
+from pymrecon.motion.pymunk.chipmunk import static_bodies
 from pymrecon.motion.pymunk.engine import default_held_pairs
 from pymrecon.motion.pymunk.motion_model import BodyStart, MotionModel, zone_arrays
 from pymrecon.motion.pymunk.pairs import (
+    Made,
     ObstacleContacts,
     VehiclePairs,
     add_obstacles,
     add_vehicle,
     candidate_pairs,
     new_space,
+    start_state,
 )
 from pymrecon.motion.pymunk.stepper import Stepper
 
@@ -116,21 +118,29 @@ def simulate_many(
     )
     space = new_space()
     road = scene if isinstance(scene, Scene) else scene[0]
-    bodies: list[tuple[pymunk.Body, pymunk.Shape]] = []
     starts = [s for candidate in candidates for s in candidate]
-    for i, start in enumerate(starts):
-        c = i // per
-        body, shape = add_vehicle(
-            space,
-            start,
-            (offsets[c, 0], offsets[c, 1]),
-            contact_restitution[c],
-            contact_friction[c],
-            exact_contacts,
-        )
-        bit = 1 << (c % 32)
-        shape.filter = pymunk.ShapeFilter(categories=bit, mask=bit)
-        bodies.append((body, shape))
+
+    def maker(i: int) -> Callable[[], Made]:
+        def make() -> Made:
+            c = i // per
+            made = add_vehicle(
+                space,
+                starts[i],
+                (offsets[c, 0], offsets[c, 1]),
+                contact_restitution[c],
+                contact_friction[c],
+                exact_contacts,
+            )
+            bit = 1 << (c % 32)
+            made[1].filter = pymunk.ShapeFilter(categories=bit, mask=bit)
+            return made
+
+        return make
+
+    bodies = [maker(i) for i in range(len(starts))]
+    state = np.array(
+        [start_state(s, (offsets[i // per, 0], offsets[i // per, 1])) for i, s in enumerate(starts)]
+    )
     obstacles = bool(road.obstacles)
     pair_list, held_flags = candidate_pairs(k, per, held)
     pairs = VehiclePairs(
@@ -152,10 +162,11 @@ def simulate_many(
         raise ValueError(f"tracks for {tracks.per} vehicles a candidate, not {per}")
     accumulators = None if tracks is None else Accumulators(tracks, k)
 
-    order = space_order(space, [body for body, _ in bodies])
+    order = np.arange(len(bodies), dtype=np.intp)
     stepper = Stepper(
         pairs,
         constants,
+        state,
         dt,
         order,
         order // per,

@@ -188,13 +188,6 @@ class DirectChipmunk:
             self._view_of = arr.arr
         return self._view
 
-    def keep(self, bodies: int) -> NDArray[np.float64]:
-        """The last read's view, cut to its first ``bodies`` rows: bodies left the space
-        since, and the next read fills that much of the same memory."""
-        assert self._view is not None
-        self._view = self._view[:bodies]
-        return self._view
-
     def write(self) -> None:
         """Apply the write buffer (force and torque) to every body."""
         self._write_arr.num = 0
@@ -279,16 +272,16 @@ def direct_ok() -> bool:
         return False
 
 
-def space_order(space: pymunk.Space, bodies: Sequence[pymunk.Body]) -> NDArray[np.intp]:
-    """The index in ``bodies`` of each body of the space, in the order Chipmunk keeps them
-    (that of every batched read and write)."""
+def space_order(space: pymunk.Space, bodies: Sequence[pymunk.Body | None]) -> NDArray[np.intp]:
+    """The index in ``bodies`` of each of them in the space, in the order Chipmunk keeps
+    them (that of every batched read and write); None: a body not made."""
     buffer = READ_BUFFERS.take()
     try:
         batch.get_space_bodies(space, batch.BodyFields.BODY_ID, buffer)
         ids = np.frombuffer(buffer.int_buf(), dtype=np.uintp).copy()
     finally:
         READ_BUFFERS.give(buffer)
-    body_ids = np.array([body.id for body in bodies], dtype=np.uintp)
+    body_ids = np.array([0 if body is None else body.id for body in bodies], dtype=np.uintp)
     ids = ids[np.isin(ids, body_ids)]  # not the static bodies (obstacles)
     by_id = np.argsort(body_ids)
     return by_id[np.searchsorted(body_ids, ids, sorter=by_id)]
@@ -335,6 +328,39 @@ PROBES = (batch_layout, direct_ok, compiled_loop_ok, removal_mirrored)
 EVENT, LIMIT, MOVED = 1, 2, 3
 
 
+@njit(cache=True, nogil=True)
+def gather(
+    out: NDArray[np.float64],
+    engine: NDArray[np.intp],
+    row_of: NDArray[np.intp],
+    engine_out: NDArray[np.float64],
+    write_columns: NDArray[np.intp],
+) -> None:
+    """The forces ``out`` (a row's fx, fy, torque) of the bodies in the space (``engine``:
+    their bodies in Chipmunk's order; ``row_of``: body to row) into ``engine_out``, the
+    batched write's rows (columns ``write_columns`` of :func:`batch_layout`)."""
+    for j in range(engine.shape[0]):
+        r = row_of[engine[j]]
+        for c in range(3):
+            engine_out[j, write_columns[c]] = out[r, c]
+
+
+@njit(cache=True, nogil=True)
+def scatter(
+    engine_raw: NDArray[np.float64],
+    engine: NDArray[np.intp],
+    row_of: NDArray[np.intp],
+    raw: NDArray[np.float64],
+    read_columns: NDArray[np.intp],
+) -> None:
+    """The states of a batched read of the bodies in the space (``engine_raw``, Chipmunk's
+    rows, columns ``read_columns`` of :func:`batch_layout`) into their rows of ``raw``."""
+    for j in range(engine.shape[0]):
+        r = row_of[engine[j]]
+        for c in range(6):
+            raw[r, c] = engine_raw[j, read_columns[c]]
+
+
 @njit(cache=True)
 def run_steps(
     each_body: object,  # a ctypes pointer to cpSpaceEachBody
@@ -353,51 +379,66 @@ def run_steps(
     first_step: int,
     max_steps: int,
     raw: NDArray[np.float64],
-    extra: int,
     constants: NDArray[Any],
     step_args: tuple,  # type: ignore[type-arg]
     track_args: tuple | None,  # type: ignore[type-arg]
+    free_args: tuple,  # type: ignore[type-arg]
+    engine: NDArray[np.intp],
+    engine_raw: NDArray[np.float64],
+    engine_out: NDArray[np.float64],
+    read_columns: NDArray[np.intp],
+    write_columns: NDArray[np.intp],
 ) -> tuple[int, int]:
-    """Steps of a space from ``first_step`` on, each: read every body,
-    :func:`pymrecon.core.kernel.step`, write the forces, step the space, without returning
-    to Python. Chipmunk is called through the function pointers given (the iterators and
-    data of ``pymunk.batch``): the read buffer's (num, max) header is ``read_head`` and its
-    data pointer ``read_address``, which must stay ``address`` (``raw`` views that memory);
-    ``write_head`` is the write buffer's header; ``clock`` gets each step's time before
-    Chipmunk steps (for contact callbacks). The last ``extra`` rows of ``raw`` are static
-    bodies (the obstacles'), which Chipmunk reads and writes too; the kernel and the tracks
-    see the rows before them.
+    """Steps of a space from ``first_step`` on, each: the kernel
+    (pymrecon.core.kernel.step) on every body's state ``raw``, the bodies out of the space
+    integrated (kernel.integrate), and those in it (``engine``, in Chipmunk's order; none:
+    Chipmunk is not called) stepped by Chipmunk, without returning to Python: their forces
+    written, the space stepped, their states read back (the batched read ``engine_raw``,
+    whose data must stay at ``address``) into their rows. Chipmunk is called through the
+    function pointers given (the iterators and data of ``pymunk.batch``): the read
+    buffer's (num, max) header is ``read_head`` and its data pointer ``read_address``;
+    ``write_head`` is the write buffer's header (its data ``engine_out``); ``clock`` gets
+    each step's time before Chipmunk steps (for contact callbacks). The rows of
+    ``engine_raw`` and ``engine_out`` after the bodies' are Chipmunk's static bodies (the
+    obstacles').
 
     ``constants`` and ``step_args`` are the arguments of the kernel's step after ``raw``
     but the time, step x dt (the records apart: a tuple holding a record array costs Numba
     some microseconds more to type at every call). ``track_args``: those of
-    :func:`pymrecon.core.tracks.track_step` after ``raw``, called each step after the read
-    (once a step, also when the loop returns MOVED and is called again at that step), or
-    None: no tracking (Numba prunes the branch, so that specialisation is the loop without
-    it).
+    :func:`pymrecon.core.tracks.track_step` after ``raw``, called each step before the
+    kernel, or None: no tracking (Numba prunes the branch, so that specialisation is the
+    loop without it). ``free_args``: the kernel's ``columns``, ``out``, ``order``,
+    ``row_of`` and ``in_engine`` (those of ``step_args``), for kernel.integrate and the
+    batched write and read.
 
     Returns the step reached and why: EVENT (the kernel has something for the caller,
-    before this step's write), LIMIT (``max_steps`` reached, read but not written) or
-    MOVED (the read went elsewhere than ``raw``: read again and call again).
+    before this step's integration), LIMIT (``max_steps`` reached, not integrated) or
+    MOVED (Chipmunk's read went elsewhere than ``engine_raw`` at the end of the step
+    before the one returned: read again, scatter, and call again).
     """
-    n_values = raw.shape[0] * raw.shape[1]
-    bodies = raw[: raw.shape[0] - extra]
+    n_values = engine_raw.shape[0] * engine_raw.shape[1]
     write_values = write_head[0]
+    columns, out, order, row_of, in_engine = free_args
     i = first_step
     while True:
+        if track_args is not None and tracks.due(i, track_args):
+            tracks.track_step(i, raw, *track_args)
+        if kernel.step(raw, constants, i * dt, *step_args):
+            return i, EVENT
+        if i >= max_steps:
+            return i, LIMIT
+        kernel.integrate(raw, out, constants, columns, order, in_engine, dt)
+        clock[0] = i * dt
+        i += 1
+        if engine.shape[0] == 0:
+            continue
+        gather(out, engine, row_of, engine_out, write_columns)
+        write_head[0] = 0
+        each_body(space, set_iterator, set_data)
+        write_head[0] = write_values
+        space_step(space, dt)
         read_head[0] = 0
         each_body(space, get_iterator, get_data)
         if read_head[0] != n_values or read_address[0] != address:
             return i, MOVED
-        if track_args is not None and tracks.due(i, track_args):
-            tracks.track_step(i, bodies, *track_args)
-        if kernel.step(bodies, constants, i * dt, *step_args):
-            return i, EVENT
-        if i >= max_steps:
-            return i, LIMIT
-        write_head[0] = 0
-        each_body(space, set_iterator, set_data)
-        write_head[0] = write_values
-        clock[0] = i * dt
-        space_step(space, dt)
-        i += 1
+        scatter(engine_raw, engine, row_of, raw, read_columns)

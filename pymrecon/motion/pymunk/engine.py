@@ -39,8 +39,6 @@ from pymrecon.motion.pymunk.chipmunk import (
 from pymrecon.motion.pymunk.motion_model import BodyStart, MotionModel, aero_of, zone_arrays
 from pymrecon.motion.pymunk.pairs import (
     COLLISION_SLOP_M,
-    MAX_APPROACH_MPS,
-    NEAR_GAP_M,
     RELEASE_GAP_M,
     VEHICLE_COLLISION_TYPE,
     ObstacleContacts,
@@ -51,13 +49,12 @@ from pymrecon.motion.pymunk.pairs import (
     add_vehicle,
     candidate_pairs,
     new_space,
+    start_state,
 )
 from pymrecon.motion.pymunk.stepper import Stepper
 
 __all__ = [
     "COLLISION_SLOP_M",
-    "MAX_APPROACH_MPS",
-    "NEAR_GAP_M",
     "READ_BUFFERS",
     "RELEASE_GAP_M",
     "VEHICLE_COLLISION_TYPE",
@@ -190,6 +187,7 @@ def simulate_motion(
     stepper = Stepper(
         pairs,
         model.constants,
+        np.array([start_state(s, (0.0, 0.0)) for s in starts]),
         dt,
         tracks=accumulators,
         zone_arrays=zone_arrays(road),

@@ -134,6 +134,9 @@ class MotionModel:
                 if name not in per_vehicle:
                     per_vehicle[name] = np.empty((len(records), *np.shape(v)[1:]))
                 per_vehicle[name][rows] = v
+        # as Chipmunk keeps them (cpBodySetMass, cpBodySetMoment): 1 / m, 1 / I
+        per_vehicle["inverse_mass"] = np.array([1.0 / v.mass_kg for v, _, _ in records])
+        per_vehicle["inverse_inertia"] = np.array([1.0 / v.yaw_inertia_kgm2 for v, _, _ in records])
         per_vehicle["box"] = np.array(
             [
                 (

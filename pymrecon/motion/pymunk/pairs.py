@@ -4,19 +4,21 @@ Every pair of bodies of the same candidate may touch. A *held* pair is a crash p
 instant of impact its anchored outlines overlap (the overlap stands for the crush) and the
 analytic impulse is the crash, so Pymunk must not resolve that contact again; the step
 kernel (pymrecon.core.kernel.step) releases the pair once the outlines are more than
-RELEASE_GAP_M apart. Any other contact is Pymunk's: a body's shape is in the collision
-detection while any of its released pairs is *near* (the kernel's gap test, which never
-exceeds the true distance), so Pymunk sees every contact it would see with the shapes
-always present, and pays for none of the others. With a third body near, both shapes of
-a held pair can be present: a shape filter group shared by the two (cleared at release)
-keeps Pymunk from colliding them.
+RELEASE_GAP_M apart. Any other contact is Pymunk's: a body and its shape are in the space
+while any of its released pairs is *near* (the kernel's gap test, which never exceeds the
+true distance), so Pymunk sees every contact it would see with the shapes always present,
+and pays for none of the others. A body out of the space moves as a free Chipmunk body
+would, integrated by the step kernel (pymrecon.core.kernel.integrate, bit for bit
+Chipmunk's integration). With a third body near, both shapes of a held pair can be
+present: a shape filter group shared by the two (cleared at release) keeps Pymunk from
+colliding them.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cache
 from typing import Any
@@ -28,6 +30,7 @@ from numpy.typing import NDArray
 from pymrecon.core import kernel
 from pymrecon.model.road import Obstacle
 from pymrecon.model.vehicle import Vehicle
+from pymrecon.motion.pymunk import chipmunk
 from pymrecon.motion.pymunk.motion_model import BodyStart
 
 #: Allowed penetration of Pymunk contacts, m (Pymunk's default 0.1 would be 10 cm).
@@ -40,19 +43,29 @@ COLLISION_SLOP_M = 1e-4
 SOLVER_ITERATIONS = 30
 #: Gap (m) between the outlines of a crash pair at which its contact goes to Pymunk.
 RELEASE_GAP_M = 1e-6
-#: A pair's shapes join Pymunk's collision detection below this gap between the outlines
-#: (m, plus MAX_APPROACH_MPS x dt) and leave it above twice that.
-NEAR_GAP_M = 0.25
-#: Closing speed of two outlines that the near gap covers within one step, m/s.
-MAX_APPROACH_MPS = 150.0
+#: Steps Chipmunk keeps a contact's impulses after it ends (its collision persistence, 3:
+#: it starts from them should the pair touch again within them). A pair stays near one
+#: step longer, so its bodies never leave the space while the contact may resume.
+CONTACT_PERSISTENCE = 3
+#: A pair's bodies are in the space from the step that would bring its outlines within
+#: this gap, m. Chipmunk makes a contact of two polygons only where
+#: they overlap (cpCollision.c, poly2poly: distance <= 0) after the step has moved them,
+#: which the kernel predicts exactly for bodies out of the space, and for bodies in it to
+#: within Chipmunk's bias correction of an overlap with a third body (about 1 % of that
+#: overlap a step at 2 ms: well under 0.1 mm) ...
+ENTER_GAP_M = 0.001
+#: ... until the step that leaves them more than this apart, m.
+LEAVE_GAP_M = 0.002
 VEHICLE_COLLISION_TYPE = 1
+#: A vehicle's Pymunk body and shape.
+Made = tuple[pymunk.Body, pymunk.Shape]
 OBSTACLE_COLLISION_TYPE = 2
 
 
-def gaps_m(dt: float) -> NDArray[np.float64]:
-    """The kernel's ``gaps_m``: release, near and far gaps (m) for steps of ``dt`` s."""
-    near = NEAR_GAP_M + MAX_APPROACH_MPS * dt
-    return np.array([RELEASE_GAP_M, near, 2.0 * near])
+def limits(dt: float) -> NDArray[np.float64]:
+    """The kernel's ``limits`` (pymrecon.core.kernel: RELEASE, ENTER, LEAVE, KEEP) for steps
+    of ``dt`` s."""
+    return np.array([RELEASE_GAP_M, ENTER_GAP_M, LEAVE_GAP_M, (CONTACT_PERSISTENCE + 1) * dt])
 
 
 def candidate_pairs(
@@ -93,10 +106,15 @@ class SecondaryImpact:
 class VehiclePairs:
     """The bodies of a space, the pairs of them that may touch and their shapes in Pymunk.
 
-    ``pairs`` (body indices) are the pairs that may touch and ``held`` which of them are
-    held. :attr:`links` (B, K, 2) gives each body's partners and the index of the pair it
-    forms with each (-1: none), and :attr:`flags` (P, 2) the pairs' held and near flags
-    (also as the views :attr:`held` and :attr:`near`): the step kernel's arguments. With
+    ``bodies`` gives each body's Pymunk body and shape, or a function of no argument that
+    makes them (:func:`add_vehicle`), called when the body first joins the space (a body
+    that never comes near another is never made: the kernel integrates it);
+    :meth:`body` gives them, made. ``pairs`` (body indices) are the pairs that may touch
+    and ``held`` which of them are held. :attr:`links` (B, K, 2) gives each body's
+    partners and the index of the pair it forms with each (-1: none), :attr:`flags` (P, 2)
+    the pairs' held and near flags (also as the views :attr:`held` and :attr:`near`),
+    :attr:`parted_s` when each pair's last contact ended and :attr:`in_engine` the bodies
+    in the space: the step kernel's arguments. With
     ``filter_held``, the two shapes of a held pair share a shape filter group until the
     pair is released (held pairs must then be disjoint). With ``report``, every contact is
     recorded as a :class:`SecondaryImpact` (:attr:`impacts`), its impulse summed after each
@@ -109,7 +127,7 @@ class VehiclePairs:
     def __init__(
         self,
         space: pymunk.Space,
-        bodies: Sequence[tuple[pymunk.Body, pymunk.Shape]],
+        bodies: Sequence[Made | Callable[[], Made]],
         pairs: Sequence[tuple[int, int]],
         held: Sequence[bool] | bool,
         *,
@@ -118,13 +136,18 @@ class VehiclePairs:
         always: bool = False,
     ) -> None:
         self.space = space
-        self.bodies = list(bodies)
+        #: each body's Pymunk body and shape, once made
+        self.bodies: list[Made | None] = [b if isinstance(b, tuple) else None for b in bodies]
+        self._makers = [None if isinstance(b, tuple) else b for b in bodies]
         n = len(self.bodies)
+        self._group = [0] * n  #: each shape's filter group (a held pair's, until released)
         self.pair_bodies = np.array(pairs, dtype=np.intp).reshape(-1, 2)
         npairs = len(self.pair_bodies)
         self.flags = np.zeros((npairs, 2), dtype=bool)  #: (held, near) of each pair
         self.held = self.flags[:, kernel.HELD]  #: crash contact still ignored
-        self.near = self.flags[:, kernel.NEAR]  #: the pair's shapes in collision detection
+        self.near = self.flags[:, kernel.NEAR]  #: the pair's bodies in the space
+        #: when each pair's last contact ended, s (-inf: never touched; inf: touching)
+        self.parted_s = np.full(npairs, -np.inf)
         self.held[:] = held
         degree = np.bincount(self.pair_bodies.ravel(), minlength=n) if npairs else np.zeros(n)
         slots = max(1, int(degree.max(initial=0)))
@@ -142,19 +165,26 @@ class VehiclePairs:
             self._pairs_of[b].append(p)
         self._counted = [False] * npairs  #: near pairs counted in _near_pairs
         self._near_pairs = [0] * n  #: near released pairs of each body
-        self.present = [False] * n  #: shape in the space
+        self.present = [False] * n  #: body and shape in the space
+        #: the same, for the step kernel (pymrecon.core.kernel: in_engine)
+        self.in_engine = np.zeros(n, dtype=bool)
+        #: the bodies in the space, in Chipmunk's order (that of its batched reads)
+        self.engine: list[int] = []
+        #: bodies that joined the space since the caller last cleared this (their state is
+        #: the caller's to set)
+        self.entered: list[int] = []
         self._grouped = [False] * npairs  #: held pair with a filter group
         self._always = always
         if filter_held:
             self._group_held()
-        if always:
-            for i, (_, shape) in enumerate(self.bodies):
-                space.add(shape)
-                self.present[i] = True
         self.secondary_times: list[float] = []
         self.impacts: list[SecondaryImpact] = []
         self._open: dict[tuple[int, int], tuple[float, float, float]] = {}
-        self._index = {shape: i for i, (_, shape) in enumerate(self.bodies)}
+        self._index = {made[1]: i for i, made in enumerate(self.bodies) if made is not None}
+        self._pair_of = {pair: p for p, pair in enumerate(self._pair_list)}
+        if always:
+            for i in range(n):
+                self._join(i)
         self.clock = np.zeros(1)  #: the time of the step being taken, s
         if report:
             space.on_collision(
@@ -165,7 +195,12 @@ class VehiclePairs:
                 separate=self._separate,
             )
         else:
-            space.on_collision(VEHICLE_COLLISION_TYPE, VEHICLE_COLLISION_TYPE, begin=self._begin)
+            space.on_collision(
+                VEHICLE_COLLISION_TYPE,
+                VEHICLE_COLLISION_TYPE,
+                begin=self._begin,
+                separate=self._part,
+            )
 
     def _group_held(self) -> None:
         held = self.pair_bodies[self.held]
@@ -173,13 +208,35 @@ class VehiclePairs:
             raise ValueError("held pairs must not share a body (a shape has one filter group)")
         for p in np.flatnonzero(self.held).tolist():
             for b in self._pair_list[p]:
-                shape = self.bodies[b][1]
-                shape.filter = shape.filter._replace(group=p + 1)
+                self._set_group(b, p + 1)
             self._grouped[p] = True
+
+    def _set_group(self, body: int, group: int) -> None:
+        self._group[body] = group
+        made = self.bodies[body]
+        if made is not None:
+            made[1].filter = made[1].filter._replace(group=group)
+
+    def body(self, i: int) -> Made:
+        """Body i's Pymunk body and shape (made now if not yet)."""
+        made = self.bodies[i]
+        if made is None:
+            maker = self._makers[i]
+            assert maker is not None
+            made = self.bodies[i] = maker()
+            self._makers[i] = None
+            self._index[made[1]] = i
+            if self._group[i]:
+                made[1].filter = made[1].filter._replace(group=self._group[i])
+        return made
 
     # contact callbacks (they record, and change nothing of the physics)
     def _begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
         self.secondary_times.append(float(self.clock[0]))
+        self.parted_s[self._pair_of[self._key(arbiter)[0]]] = np.inf
+
+    def _part(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        self.parted_s[self._pair_of[self._key(arbiter)[0]]] = self.clock[0]
 
     def _key(self, arbiter: pymunk.Arbiter) -> tuple[tuple[int, int], float]:
         """The bodies (i < j) of a contact, and the sign that turns an impulse on the
@@ -201,6 +258,7 @@ class VehiclePairs:
             self._open[key] = (start, jx + sign * impulse.x, jy + sign * impulse.y)
 
     def _separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        self._part(arbiter, space, data)
         self._close(self._key(arbiter)[0], float(self.clock[0]))
 
     def _close(self, key: tuple[int, int], end: float = math.nan) -> None:
@@ -225,8 +283,7 @@ class VehiclePairs:
                 a, b = b, a
             if self._grouped[p] and not self.held[p]:
                 for body in (a, b):
-                    shape = self.bodies[body][1]
-                    shape.filter = shape.filter._replace(group=0)
+                    self._set_group(body, 0)
                 self._grouped[p] = False
             near = bool(self.near[p])
             if near != self._counted[p]:
@@ -236,28 +293,49 @@ class VehiclePairs:
                     self._show(body)
 
     def _show(self, body: int) -> None:
-        """The body's shape in the space exactly while it has a near pair (always, with
-        ``always``)."""
+        """The body and its shape in the space exactly while it has a near pair (always,
+        with ``always``)."""
         wanted = self._always or self._near_pairs[body] > 0
         if wanted != self.present[body]:
-            shape = self.bodies[body][1]
-            self.space.add(shape) if wanted else self.space.remove(shape)
-            self.present[body] = wanted
+            self._join(body) if wanted else self._leave(body)
+
+    def _join(self, i: int) -> None:
+        self.space.add(*self.body(i))
+        self.present[i] = True
+        self.in_engine[i] = True
+        self.engine.append(i)  # cpSpaceAddBody: at the end of the body array
+        self.entered.append(i)
+
+    def _leave(self, i: int) -> None:
+        self.space.remove(*self.body(i))
+        self.present[i] = False
+        self.in_engine[i] = False
+        if chipmunk.removal_mirrored():  # cpArrayDeleteObj: the last body takes its place
+            r = self.engine.index(i)
+            self.engine[r] = self.engine[-1]
+            self.engine.pop()
+        else:
+            self.engine = chipmunk.space_order(self.space, self.space_bodies()).tolist()
+        if i in self.entered:
+            self.entered.remove(i)
+
+    def space_bodies(self) -> list[pymunk.Body | None]:
+        """Each body's Pymunk body (None: not made)."""
+        return [None if made is None else made[0] for made in self.bodies]
 
     def stop(self, bodies: Sequence[int]) -> None:
-        """Hold these bodies still (they came to rest)."""
+        """Hold these bodies of the space still (they came to rest)."""
         for i in bodies:
-            body = self.bodies[i][0]
+            body = self.body(i)[0]
             body.velocity = (0.0, 0.0)
             body.angular_velocity = 0.0
 
     def remove(self, bodies: Sequence[int]) -> None:
-        """Take these bodies, and their shapes if present, out of the space (in this
-        order); their pairs are gone, and a partner left with no near pair loses its shape."""
+        """Take these bodies and their shapes out of the space where present (in this
+        order); their pairs are gone, and a partner left with no near pair leaves it too."""
         for i in bodies:
-            body, shape = self.bodies[i]
-            self.space.remove(body, shape) if self.present[i] else self.space.remove(body)
-            self.present[i] = False
+            if self.present[i]:
+                self._leave(i)
         gone = set(bodies)
         for i in bodies:
             for p in self._pairs_of[i]:
@@ -420,8 +498,9 @@ def add_vehicle(
 ) -> tuple[pymunk.Body, pymunk.Shape]:
     """A vehicle's polygon body (explicit mass and moment, a massless shape) at its start
     state, placed ``offset`` metres away, its shape the start's crushed outline where it
-    has one. The body joins the space; its shape is added when it may touch another
-    (:class:`VehiclePairs`).
+    has one. Body and shape join the space while the body may touch another
+    (:class:`VehiclePairs`); until then the step kernel integrates the body
+    (pymrecon.core.kernel.integrate).
 
     Chipmunk multiplies the two shapes' restitution and friction for their contact. With
     ``exact`` each shape carries the square roots, so the contact of two vehicles has
@@ -429,13 +508,11 @@ def add_vehicle(
     model as it has always run here) the contact has their squares."""
     vehicle = start.vehicle
     body = pymunk.Body(vehicle.mass_kg, vehicle.yaw_inertia_kgm2)
-    body.position = (
-        float(start.position_m[0] + offset[0]),
-        float(start.position_m[1] + offset[1]),
-    )
-    body.angle = float(start.heading_rad)
-    body.velocity = (float(start.velocity_mps[0]), float(start.velocity_mps[1]))
-    body.angular_velocity = float(start.yaw_rate_radps)
+    x, y, angle, vx, vy, omega = start_state(start, offset)
+    body.position = (x, y)
+    body.angle = angle
+    body.velocity = (vx, vy)
+    body.angular_velocity = omega
     outline = (
         _outline(vehicle)
         if start.outline_m is None
@@ -445,8 +522,22 @@ def add_vehicle(
     shape.elasticity = math.sqrt(float(restitution)) if exact else float(restitution)
     shape.friction = math.sqrt(float(friction)) if exact else float(friction)
     shape.collision_type = VEHICLE_COLLISION_TYPE
-    space.add(body)
     return body, shape
+
+
+def start_state(
+    start: BodyStart, offset: tuple[float, float]
+) -> tuple[float, float, float, float, float, float]:
+    """A body's x, y, angle, vx, vy, omega at its start, placed ``offset`` metres away (the
+    steppers' state, pymrecon.motion.pymunk.stepper)."""
+    return (
+        float(start.position_m[0] + offset[0]),
+        float(start.position_m[1] + offset[1]),
+        float(start.heading_rad),
+        float(start.velocity_mps[0]),
+        float(start.velocity_mps[1]),
+        float(start.yaw_rate_radps),
+    )
 
 
 @cache

@@ -1,4 +1,5 @@
-"""Stepping the bodies of a space: one batched read, one kernel call, one write, one step."""
+"""Stepping the bodies of a space: one kernel call, the free bodies integrated there, the
+bodies that may touch stepped by Chipmunk."""
 
 from __future__ import annotations
 
@@ -15,18 +16,27 @@ from pymrecon.motion.pymunk import pairs as pairs_module
 from pymrecon.motion.pymunk.chipmunk import READ_BUFFERS, READ_FIELDS, WRITE_BUFFERS, WRITE_FIELDS
 from pymrecon.motion.pymunk.pairs import VehiclePairs
 
+#: The columns of the steppers' own state and forces (x, y, angle, vx, vy, omega; fx, fy,
+#: torque): the kernel's ``columns``.
+COLUMNS = np.array([0, 1, 2, 3, 4, 5, 0, 1, 2], dtype=np.intp)
+
 
 class Stepper:
-    """Steps the bodies of a space: one ``pymunk.batch`` read of them all, one call of the
-    compiled kernel (rest test and tyre and aero forces of every body, the gap of every
-    pair), one write of the forces, one Pymunk step. Buffers and constants are laid out
-    once, in the space's body order, and follow it as bodies leave.
+    """Steps the bodies of a space. The stepper holds every body's state (:meth:`state`,
+    in its own rows); each step one call of the compiled kernel gives every body its rest
+    test and its tyre and aero forces and every pair its gap, the bodies no other is near
+    are integrated there (pymrecon.core.kernel.integrate, bit for bit Chipmunk's
+    integration of a free body), and only the bodies that may touch another are in the
+    Pymunk space (:class:`~pymrecon.motion.pymunk.pairs.VehiclePairs` puts them there and
+    takes them out): their forces are written to Chipmunk in one batched write, Chipmunk
+    steps them (contacts and all) and one batched read brings their states back.
 
-    Row r of the space's body array is body ``order[r]`` of ``pairs`` and of ``constants``
-    (the records of a :class:`~pymrecon.motion.pymunk.motion_model.MotionModel`) (default:
-    the order added), and belongs to candidate ``candidate[r]`` (default: all to one).
-    Bodies that leave (:meth:`remove`) take their rows with them: the first :attr:`live`
-    rows of :attr:`order` and :attr:`candidate` are the space's bodies.
+    Row r of the state is body ``order[r]`` of ``pairs``, of ``constants`` (the records of
+    a :class:`~pymrecon.motion.pymunk.motion_model.MotionModel`) and of ``state`` (its
+    start: x, y, angle, vx, vy, omega; :func:`~pymrecon.motion.pymunk.pairs.start_state`)
+    (default: the order given), and belongs to candidate ``candidate[r]`` (default: all to
+    one). Bodies that leave (:meth:`remove`) take their rows with them: the first
+    :attr:`live` rows of :attr:`order` and :attr:`candidate` are the space's bodies.
 
     The fast paths of :mod:`pymrecon.motion.pymunk.chipmunk` are used where its probes
     pass. The ``pymunk.batch`` buffers are borrowed from :data:`READ_BUFFERS` and
@@ -38,13 +48,14 @@ class Stepper:
     tracks the paths of the bodies after its read (as :meth:`track` does); the caller
     tracks each candidate's final state (:meth:`track_rows`) when it finishes. ``extra``:
     static bodies of the space (the obstacles'), which Chipmunk's batched reads and writes
-    visit after the others; :meth:`state` leaves them out.
+    visit after the others.
     """
 
     def __init__(
         self,
         pairs: VehiclePairs,
         constants: NDArray[Any],
+        state: NDArray[np.float64],
         dt: float,
         order: NDArray[np.intp] | None = None,
         candidate: NDArray[np.intp] | None = None,
@@ -61,11 +72,19 @@ class Stepper:
         self.order = np.array(order, dtype=np.intp)  # its own: rows move when bodies leave
         self.live = n  #: rows (bodies) in the space
         self.extra = extra  #: static bodies after them
-        self.read_columns, write_columns = chipmunk.batch_layout()
+        self.read_columns = COLUMNS[kernel.READ]  #: x, y, angle, vx, vy, omega of a row
+        #: every body's state, row by row (the first :attr:`live` rows)
+        self.raw = np.array(state, dtype=float).reshape(-1, 6)[self.order]
+        self.out = np.zeros((n, 3))  #: every body's force and torque at the last step
+        self._engine_read, self._engine_write = chipmunk.batch_layout()
         self.read = READ_BUFFERS.lend(self)
         self.write = WRITE_BUFFERS.lend(self)
-        self.out = np.zeros((n + extra, 3))  # the static bodies' rows, after the live ones
-        self.write.set_float_buf(self.out)
+        # Chipmunk's rows of the write: the bodies in the space, then the static ones (0)
+        self._engine_out = np.zeros((len(pairs.bodies) + extra, 3))
+        self.write.set_float_buf(self._engine_out)
+        self._engine_raw = np.zeros((0, 6))  # the last read of the bodies in the space
+        self._engine = np.zeros(len(pairs.bodies), dtype=np.intp)  # their bodies, in order
+        self._engine_count = 0
         self.rest = np.zeros(n, dtype=bool)  #: bodies at rest at the last :meth:`forces`
         #: moving bodies per candidate at the last :meth:`forces` (-1: none in the space)
         self.moving = np.zeros(candidates, dtype=np.intp)
@@ -88,7 +107,7 @@ class Stepper:
         )
         offsets = np.zeros((candidates, 2)) if offsets is None else offsets
         self._kernel_args = (  # after raw, self._constants and the time
-            np.concatenate([self.read_columns, write_columns]),
+            COLUMNS,
             self.out,
             self.candidate,
             self.moving,
@@ -97,7 +116,10 @@ class Stepper:
             self._row_of,
             pairs.links,
             pairs.flags,
-            pairs_module.gaps_m(dt),
+            pairs.parted_s,
+            pairs.in_engine,
+            pairs_module.limits(dt),
+            dt,
             self._rows,
             self._counts,
             self._axes,
@@ -105,22 +127,16 @@ class Stepper:
             offsets,
             np.ones(4),
         )
+        self._free_args = (COLUMNS, self.out, self.order, self._row_of, pairs.in_engine)
         self._track_args = (
-            None
-            if tracks is None
-            else tracks.args(self._kernel_args[0], self.order, self.candidate, offsets)
+            None if tracks is None else tracks.args(COLUMNS, self.order, self.candidate, offsets)
         )
+        self._sync_engine()
 
     def state(self) -> NDArray[np.float64]:
-        """(N, 6) raw read of every body; columns :attr:`read_columns` are x, y, angle,
-        vx, vy, omega (valid until the next read)."""
-        if self._direct is not None:
-            raw = self._direct.read()
-        else:
-            self.read.clear()
-            batch.get_space_bodies(self.pairs.space, READ_FIELDS, self.read)
-            raw = np.frombuffer(self.read.float_buf(), dtype=float).reshape(-1, 6)
-        return raw[: len(raw) - self.extra] if self.extra else raw
+        """(N, 6) state of every body, row by row; columns :attr:`read_columns` are x, y,
+        angle, vx, vy, omega (a view: valid until the next step)."""
+        return self.raw[: self.live]
 
     def track(self, raw: NDArray[np.float64], step: int) -> None:
         """Track the state ``raw`` read at ``step`` (at the steps the tracks ask for)."""
@@ -134,9 +150,9 @@ class Stepper:
             tracks.track_rows(np.asarray(rows, dtype=np.intp), raw, *self._track_args)
 
     def forces(self, raw: NDArray[np.float64], step: int) -> int:
-        """The forces of every body from its state ``raw`` read at ``step``; bodies come to
-        rest are held still, pairs' shapes join or leave. Returns how many candidates have
-        all bodies at rest."""
+        """The forces of every body from its state ``raw`` (:meth:`state`) at ``step``;
+        bodies come to rest are held still, bodies join or leave the Pymunk space as their
+        pairs come near or part. Returns how many candidates have all bodies at rest."""
         kernel.step(raw, self._constants, step * self.dt, *self._kernel_args)
         return self._events()
 
@@ -147,51 +163,77 @@ class Stepper:
             self.pairs.stop(self.order[self._rows[:stopped]].tolist())
         if changed:
             self.pairs.update(self._rows[stopped : stopped + changed].tolist(), self._row_of)
+            self._sync_engine()
         return int(counts[kernel.DONE])
 
+    def _sync_engine(self) -> None:
+        """After bodies joined or left the space: the new ones take their state, and the
+        batched buffers are laid out for the bodies in it."""
+        pairs = self.pairs
+        for b in pairs.entered:
+            body = pairs.body(b)[0]
+            x, y, angle, vx, vy, omega = self.raw[self._row_of[b]].tolist()
+            body.position = (x, y)
+            body.angle = angle
+            body.velocity = (vx, vy)
+            body.angular_velocity = omega
+        pairs.entered.clear()
+        m = len(pairs.engine)
+        self._engine[:m] = pairs.engine
+        self._engine_count = m
+        self._engine_out[m:] = 0.0  # the static bodies' rows
+        if m:
+            self._engine_raw = self._read_engine()
+
+    def _read_engine(self) -> NDArray[np.float64]:
+        """(M + extra, 6) batched read of the bodies in the space (a view)."""
+        if self._direct is not None:
+            return self._direct.read()
+        self.read.clear()
+        batch.get_space_bodies(self.pairs.space, READ_FIELDS, self.read)
+        return np.frombuffer(self.read.float_buf(), dtype=float).reshape(-1, 6)
+
     def advance(self, step: int) -> None:
-        """Write the forces of :meth:`forces` and step the space."""
+        """Step every body under the forces of :meth:`forces`: those out of the space in
+        the kernel, those in it by Chipmunk."""
+        live = self.live
+        kernel.integrate(
+            self.raw[:live], self.out, self._constants, COLUMNS, self.order,
+            self.pairs.in_engine, self.dt,
+        )  # fmt: skip
         self.pairs.clock[0] = step * self.dt
+        m = self._engine_count
+        if not m:
+            return
+        engine = self._engine[:m]
+        chipmunk.gather(self.out, engine, self._row_of, self._engine_out, self._engine_write)
         if self._direct is not None:
             self._direct.write()
             self._direct.step(self.dt)
-            return
-        batch.set_space_bodies(self.pairs.space, WRITE_FIELDS, self.write)
-        self.pairs.space.step(self.dt)
+        else:
+            batch.set_space_bodies(self.pairs.space, WRITE_FIELDS, self.write)
+            self.pairs.space.step(self.dt)
+        self._engine_raw = self._read_engine()
+        chipmunk.scatter(self._engine_raw, engine, self._row_of, self.raw, self._engine_read)
 
     def remove(self, rows: NDArray[np.intp]) -> None:
         """Take the bodies of these rows (and their shapes) out of the space, and their
-        rows out of the stepper; the forces :meth:`forces` gave the others stand. O(1) a
-        body where Chipmunk's order of the bodies left is known
-        (:func:`~pymrecon.motion.pymunk.chipmunk.removal_mirrored`), else every row is laid
-        out again."""
+        rows out of the stepper (O(1) a body: the last row takes the place of each); the
+        forces :meth:`forces` gave the others stand."""
         bodies = self.order[rows]
         self.pairs.remove(bodies.tolist())
-        if chipmunk.removal_mirrored():
-            self.live = kernel.remove_rows(
-                bodies,
-                self.live,
-                self._row_of,
-                self.order,
-                self.candidate,
-                self._constants,
-                self.out,
-                self.rest,
-            )
-        else:
-            self._lay_out(chipmunk.space_order(self.pairs.space, [b for b, _ in self.pairs.bodies]))
-        self.out[self.live : self.live + self.extra] = 0.0  # the static bodies' rows
-
-    def _lay_out(self, order: NDArray[np.intp]) -> None:
-        """Rows in this order of the bodies (those left in the space, in Chipmunk's order)."""
-        n = len(order)
-        old = self._row_of[order]
-        self._row_of[:] = -1
-        self._row_of[order] = np.arange(n)
-        for rows in (self.order, self.candidate, self._constants):
-            rows[:n] = rows[old]
-        self.out[:n], self.rest[:n] = self.out[old], self.rest[old]
-        self.live = n
+        self.live = kernel.remove_rows(
+            bodies,
+            self.live,
+            self._row_of,
+            self.order,
+            self.candidate,
+            self._constants,
+            self.raw,
+            self.out,
+            self.rest,
+        )
+        self._sync_engine()
 
     def run(
         self, step: int, max_steps: int, resume: bool = False
@@ -204,11 +246,11 @@ class Stepper:
         the run begins with their :meth:`advance`. Each step is tracked once, when read."""
         if resume and step >= max_steps:
             raise ValueError("a run ended at the step limit does not resume")
-        if self._direct is not None and self._direct.loop is not None:
-            return self._run_compiled(self._direct, step, max_steps, resume)
         if resume:
             self.advance(step)
             step += 1
+        if self._direct is not None and self._direct.loop is not None:
+            return self._run_compiled(self._direct, step, max_steps)
         return self._run_python(step, max_steps)
 
     def _run_python(self, step: int, max_steps: int) -> tuple[int, NDArray[np.float64], int]:
@@ -222,38 +264,36 @@ class Stepper:
             step += 1
 
     def _run_compiled(
-        self, direct: chipmunk.DirectChipmunk, step: int, max_steps: int, resume: bool
+        self, direct: chipmunk.DirectChipmunk, step: int, max_steps: int
     ) -> tuple[int, NDArray[np.float64], int]:
         """:meth:`run` with the steps in chipmunk.run_steps, back in Python for events."""
         assert direct.loop is not None
-        if resume:
-            raw = direct.keep(self.live + self.extra)
-            direct.write()
-            self.pairs.clock[0] = step * self.dt
-            direct.step(self.dt)
-            step += 1
-        else:
-            raw = direct.read()
-        moved_at = -1  # raw: every body's row, then the static bodies' (extra)
         while True:
+            raw = self.state()
+            m = self._engine_count
             step, why = chipmunk.run_steps(
                 *direct.loop,
-                direct.loop_address(),
+                direct.loop_address() if m else 0,
                 self.pairs.clock,
                 self.dt,
                 step,
                 max_steps,
                 raw,
-                self.extra,
                 self._constants,
                 self._kernel_args,
                 self._track_args,
+                self._free_args,
+                self._engine[:m],
+                self._engine_raw,
+                self._engine_out,
+                self._engine_read,
+                self._engine_write,
             )
-            if why == chipmunk.MOVED:  # the read buffer grew: view it again
-                if moved_at == step:  # it keeps moving: step in Python from here
-                    return self._run_python(step, max_steps)
-                moved_at = step
-                raw = direct.read()
+            if why == chipmunk.MOVED:  # the read went elsewhere: view it again
+                self._engine_raw = self._read_engine()
+                chipmunk.scatter(
+                    self._engine_raw, self._engine[:m], self._row_of, self.raw, self._engine_read
+                )
                 continue
             if why == chipmunk.LIMIT:
                 return step, raw, 0
@@ -262,7 +302,5 @@ class Stepper:
                 return step, raw, done
             if step >= max_steps:
                 return step, raw, 0
-            direct.write()
-            self.pairs.clock[0] = step * self.dt
-            direct.step(self.dt)
+            self.advance(step)
             step += 1
