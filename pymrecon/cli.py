@@ -685,9 +685,9 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
         from pymrecon.io.checkpoint import (
             CHECKPOINT_INTERVAL_S,
             CHECKPOINT_NAME,
+            CheckpointWriter,
             fingerprint,
             read_checkpoint,
-            write_checkpoint,
         )
         from pymrecon.reconstruction import reconstruct, settings_from_scenario
 
@@ -773,13 +773,16 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
                 folder.clear_outputs(keep_checkpoint=resume is not None)
                 cleared[0] = True
 
+        writer = CheckpointWriter(checkpoint_path, key)  # the disk's waits off the search
+
         def checkpoint(state: dict[str, Any]) -> None:
             clear_once()
-            write_checkpoint(checkpoint_path, key, state)
+            writer.write(state)
 
         progress = None if args.quiet else _Progress(settings.generations)
         _ACTIVE_PROGRESS[:] = [progress] if progress else []
         with ExitStack() as stack, _signals_end_generation() as stop:
+            stack.callback(writer.close)
             runner = None
             if args.scheduler is not None:
                 runner = _cluster_runner(stack, args.scheduler, args.quiet)
@@ -799,6 +802,8 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
                 )
             except KeyboardInterrupt:
                 _end_progress_line()
+                with contextlib.suppress(Exception):  # the last state given, on disk
+                    writer.flush()
                 if checkpoint_path.is_file():
                     print(
                         f"pymrecon: aborted; the checkpoint of the last finished generation "
@@ -821,6 +826,12 @@ def _cmd_reconstruct(args: argparse.Namespace) -> int:
                 if progress is not None:
                     progress.close()
                 _ACTIVE_PROGRESS[:] = []
+            try:
+                writer.flush()  # the checkpoint the run ended with, on disk before the results
+            except OSError as exc:
+                name = f"{exc.filename}: " if exc.filename else ""
+                print(f"pymrecon: error: {name}{exc.strerror or exc}", file=sys.stderr)
+                return 1
             # a first signal from here on lets the results be written in full
             if not args.quiet:
                 print(f"pymrecon: writing the results to {out}", file=sys.stderr)

@@ -20,10 +20,12 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from contextlib import ExitStack
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from pymrecon.algorithms.algorithm import Algorithm
 from pymrecon.algorithms.cmaes import CMAESRefinement
@@ -40,12 +42,14 @@ from pymrecon.inference.result import ReconstructionResult, Solution, scenario_w
 from pymrecon.inference.uncertainty import NEGLIGIBLE_MODE, Chain, Uncertainty, summarise
 from pymrecon.model.quantities import SPEED_MAX_KMH
 from pymrecon.model.scenario import Scenario
+from pymrecon.parallel.chunks import derived_chunk, split
 from pymrecon.parallel.runner import (
     BatchEvaluator,
     BatchProgress,
     ExecutorRunner,
     Runner,
     SerialRunner,
+    held,
 )
 from pymrecon.parallel.workers import ProcessRunner, WorkerError, usable_workers
 
@@ -146,9 +150,11 @@ def _runner(
     executor: Executor | None,
     workers: int,
     settings: SearchSettings,
+    problem: ReconstructionProblem,
 ) -> Runner:
     """The runner asked for, or one on ``executor``, or ``workers`` processes (capped at
-    what can work, with a warning), or this process."""
+    what can work, with a warning; each holds ``problem`` from its start), or this
+    process."""
     if runner is not None:
         return runner
     if executor is not None:
@@ -159,7 +165,7 @@ def _runner(
         if why:
             log.warning(why)
     if workers > 1:
-        return stack.enter_context(ProcessRunner(workers))
+        return stack.enter_context(ProcessRunner(workers, resident={"problem": problem}))
     return SerialRunner()
 
 
@@ -206,7 +212,7 @@ def reconstruct(
     start = time.perf_counter()
     phase = resume["phase"] if resume is not None else "ga"
     with ExitStack() as stack:
-        run = _runner(stack, runner, executor, workers, settings)
+        run = _runner(stack, runner, executor, workers, settings, problem)
         search = _Search(
             problem,
             settings,
@@ -233,7 +239,8 @@ def reconstruct(
             logbook, vectors, evaluations, stop_reason = search.refined(
                 ga, resume if phase == "refine" else None
             )
-        solutions = tuple(_solution(problem, v) for v in vectors)
+        # each simulated again on its own, the one-candidate path, shared out among workers
+        solutions = tuple(run.map(partial(_solution, held(run, problem)), vectors))
         uncertainty = None
         if settings.posterior and "interrupted" not in stop_reason and solutions[0].at_rest:
             found = {
@@ -493,7 +500,21 @@ class _Search:
                 "order at a close fit), so the evidence may determine more than it says; the "
                 "intervals include them."
             )
-        return summarise(problem, chain, fame, ident, speed_limits)
+        return summarise(
+            problem, chain, fame, ident, speed_limits, derive=partial(_derive, self.evaluate.runner)
+        )
+
+
+def _derive(
+    runner: Runner, problem: ReconstructionProblem, vectors: NDArray[np.float64]
+) -> tuple[list[str], list[str], NDArray[np.float64]]:
+    """:func:`~pymrecon.inference.uncertainty.derived_quantities` of the posterior's
+    samples, shared out among the runner's workers (each vector's values are its own, so
+    the split changes nothing)."""
+    parts = split(vectors, max(1, runner.workers))
+    results = runner.map(partial(derived_chunk, held(runner, problem)), parts)
+    names, units, _ = results[0]
+    return names, units, np.concatenate([values for _, _, values in results])
 
 
 def distinct_basins(
@@ -551,8 +572,11 @@ BASIN_CHECKS = 3
 BASIN_DIP = 2.0
 
 
-def _solution(problem: ReconstructionProblem, vector: Sequence[float]) -> Solution:
-    """A candidate simulated again on its own (the one-candidate path), in physical terms."""
+def _solution(problem: ReconstructionProblem | Any, vector: Sequence[float]) -> Solution:
+    """A candidate simulated again on its own (the one-candidate path), in physical terms
+    (``problem``, or the :func:`~pymrecon.parallel.runner.held` form of it: a worker runs
+    this)."""
+    problem = getattr(problem, "value", problem)
     forward = problem.forward(vector)
     _, impact = problem.space.decode(vector)
     return Solution(

@@ -468,3 +468,33 @@ def test_checkpoints_at_an_interval_keep_the_last_and_the_one_at_a_stop():
     assert run(1e9) == [10]  # the last
     assert run(1e9, stop_after=6) == [6]  # and the state a stop leaves
     assert run(0.0, stop_after=3) == [1, 2, 3]  # nothing pending: not written twice
+
+
+def test_the_checkpoint_writer_leaves_the_last_state_and_reports_a_failed_write(
+    tmp_path, scenario
+):
+    """States handed to the writer thread end on disk as the last one given (those that
+    waited behind a write in progress may be skipped, never reordered); a state changed
+    after it was given is written as it was; a write that fails raises in the caller's
+    thread at the next write or flush, and the writer goes on."""
+    from pymrecon.io.checkpoint import CheckpointWriter
+
+    key = fingerprint(scenario, SETTINGS)
+    path = tmp_path / CHECKPOINT_NAME
+    with CheckpointWriter(path, key) as writer:
+        for i in range(200):
+            state = {"step": i, "values": list(range(i))}
+            writer.write(state)
+            state["step"] = -1  # the search's next change: not in the file
+        writer.flush()
+        saved = json.loads(path.read_text())["state"]
+        assert saved == {"step": 199, "values": list(range(199))}
+        assert 1 <= writer.written <= 200
+    blocked = tmp_path / "blocked"
+    blocked.write_text("a file where the checkpoint's folder should be")
+    writer = CheckpointWriter(blocked / CHECKPOINT_NAME, key)
+    writer.write({"step": 0})
+    with pytest.raises(OSError) as info:
+        writer.flush()
+    assert str(blocked / CHECKPOINT_NAME) in str(info.value)
+    writer.close()  # the error was reported once; nothing waits

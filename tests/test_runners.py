@@ -66,7 +66,9 @@ def test_serial_and_two_processes_and_any_executor_give_identical_result_data():
         assert run("pool", executor=pool) == serial
     submit_only = SubmitOnly()
     assert run("submit", runner=ExecutorRunner(submit_only)) == serial
-    assert submit_only.tasks == 2 * (4 + 2)  # two chunks a batch: 4 generations, 2 iterations
+    # two chunks a batch (4 generations, 2 iterations), then each hall-of-fame solution
+    # simulated again on its own, one task each
+    assert submit_only.tasks == 2 * (4 + 2) + len(serial[2])
 
     def strip(state):
         text = json.dumps(state)
@@ -146,3 +148,33 @@ def test_workers_that_keep_dying_end_the_run_with_an_honest_error():
         assert f"died {ProcessRunner.RETRIES + 1} times while evaluating one batch" in message
         assert "exit code 3" in message
         assert runner.map(_square, [3]) == [9]  # a new pool is left for the next batch
+
+
+def _identity_of(held, _item):
+    return id(getattr(held, "value", held)), type(getattr(held, "value", held)).__name__
+
+
+def test_workers_hold_the_problem_from_their_start_and_tasks_send_its_key_alone():
+    """A ProcessRunner given the problem at its start sends tasks its key alone (a few
+    bytes, not the problem), each worker answering with the one object it holds (its
+    caches warm), and the evaluations equal the serial ones bit for bit."""
+    import pickle
+    from functools import partial
+
+    from pymrecon.parallel.chunks import evaluate_chunk
+    from pymrecon.parallel.runner import held
+
+    scenario = load_scenario(SCENARIOS / "oblique_lateral.toml")
+    problem = ReconstructionProblem.from_scenario(scenario)
+    low, high = problem.space.low, problem.space.high
+    rng = np.random.default_rng(4)
+    chunks = [[(low + rng.random(len(low)) * (high - low)).tolist() for _ in range(5)]] * 4
+    with ProcessRunner(2, resident={"problem": problem}) as runner:
+        sent = held(runner, problem)
+        assert len(pickle.dumps(sent)) < 100 < len(pickle.dumps(problem))
+        assert held(runner, object()) is not sent  # anything else is sent as it is
+        seen = runner.map(partial(_identity_of, sent), list(range(8)))
+        assert {name for _, name in seen} == {"ReconstructionProblem"}
+        assert len({i for i, _ in seen}) <= 2  # one object a worker, however many tasks
+        got = runner.map(partial(evaluate_chunk, sent, False), chunks)
+    assert got == [problem.evaluate_many(c) for c in chunks]

@@ -1,9 +1,11 @@
 """What checkpoints cost a reconstruction: the paper cases' search (GA and refinement, no
 posterior), seed 1, one worker, without checkpoints, with one after every generation and
 refinement iteration, and at the command line's interval (pymrecon.io.checkpoint.
-CHECKPOINT_INTERVAL_S), each written as `pymrecon reconstruct` writes it (JSON, atomic,
-fsync). The three are interleaved, ``--repeats`` times; each line gives the best time of
-each and the cost against no checkpoint.
+CHECKPOINT_INTERVAL_S), written in the search's thread (JSON, atomic, fsync) and from a
+thread of their own, as `pymrecon reconstruct` writes them (pymrecon.io.checkpoint.
+CheckpointWriter, the last one on disk before the time stops). They are interleaved,
+``--repeats`` times; each line gives the best time of each and the cost against no
+checkpoint.
 
     python tools/bench_checkpoint.py [--repeats 5] [--posterior] [--cases oblique_lateral]
 
@@ -17,7 +19,12 @@ import tempfile
 import time
 from pathlib import Path
 
-from pymrecon.io.checkpoint import CHECKPOINT_INTERVAL_S, fingerprint, write_checkpoint
+from pymrecon.io.checkpoint import (
+    CHECKPOINT_INTERVAL_S,
+    CheckpointWriter,
+    fingerprint,
+    write_checkpoint,
+)
 from pymrecon.io.scenario_file import load_scenario
 from pymrecon.reconstruction import reconstruct, settings_from_scenario
 
@@ -35,16 +42,27 @@ def main() -> None:
         scenario = load_scenario(ROOT / "scenarios" / f"{case}.toml")
         settings = settings_from_scenario(scenario, seed=1, posterior=args.posterior)
         key = fingerprint(scenario, settings)
-        modes = {"none": None, "every step": 0.0, f"every {CHECKPOINT_INTERVAL_S:g} s": 1.0}
+        every = f"every {CHECKPOINT_INTERVAL_S:g} s"
+        modes = {  # (interval, written from a thread of its own)
+            "none": (None, False),
+            "every step": (0.0, False),
+            f"{every}, written in the run's thread": (CHECKPOINT_INTERVAL_S, False),
+            f"{every}, as the command line writes them": (CHECKPOINT_INTERVAL_S, True),
+        }
         best = dict.fromkeys(modes, float("inf"))
         written = dict.fromkeys(modes, 0)
         reconstruct(scenario, settings)  # compiled, warm
         for _ in range(args.repeats):
-            for mode, interval in modes.items():
+            for mode, (interval, threaded) in modes.items():
                 count = [0]
+                path = folder / "checkpoint.json"
+                writer = CheckpointWriter(path, key) if threaded else None
 
-                def save(state, count=count, key=key):
-                    write_checkpoint(folder / "checkpoint.json", key, state)
+                def save(state, count=count, key=key, writer=writer, path=path):
+                    if writer is None:
+                        write_checkpoint(path, key, state)
+                    else:
+                        writer.write(state)
                     count[0] += 1
 
                 start = time.perf_counter()
@@ -54,6 +72,8 @@ def main() -> None:
                     on_checkpoint=None if interval is None else save,
                     checkpoint_interval_s=interval or 0.0,
                 )
+                if writer is not None:
+                    writer.close()  # the last one on disk: part of the run's time
                 best[mode] = min(best[mode], time.perf_counter() - start)
                 written[mode] = count[0]
         base = best["none"]

@@ -9,9 +9,10 @@ posterior where it has one) with 1 worker and with 2, interleaved, best of ``--r
 each in a fresh process (as ``pymrecon reconstruct`` is: the pool's start and the
 workers' imports are in the time). The search and the posterior are timed apart
 (Reconstruction.wall_time_s of a run without the posterior, then the whole run). The
-results must be the same with 1 and 2 workers (checked). The ceiling: two independent
-one-worker searches at once against one alone (no shared work, so anything below 2 is the
-machine: shared caches, memory bandwidth, clock, and whatever else runs on it).
+results must be the same with 1 and 2 workers (checked). The ceiling, measured between
+the runs: two independent one-worker searches at once against one alone, in two warm
+processes (no shared work, so anything below 2 is the machine: shared caches, memory
+bandwidth, clock, and whatever else runs on it).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import math
 import subprocess
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -59,21 +61,24 @@ def run(path: str, workers: int, posterior: bool, seed: int) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def both_at_once(path: str, seed: int) -> float:
-    """Seconds until two independent one-worker searches, started together, both end."""
+def search_seconds(path: str, seed: int) -> float:
+    """One one-worker search (no posterior), in this process: its wall time."""
+    from pymrecon.io.scenario_file import load_scenario
+    from pymrecon.reconstruction import reconstruct, settings_from_scenario
+
+    scenario = load_scenario(path)
+    settings = settings_from_scenario(scenario, seed=seed, posterior=False)
     start = time.perf_counter()
-    procs = [
-        subprocess.Popen(
-            [sys.executable, "-c", ONE_RUN, path, "1", "0", str(seed)],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            cwd=ROOT,
-        )
-        for _ in range(2)
-    ]
-    for p in procs:
-        p.communicate()
+    reconstruct(scenario, settings)
     return time.perf_counter() - start
+
+
+def ceiling(pool: ProcessPoolExecutor, path: str, seed: int) -> tuple[float, float]:
+    """The seconds of one search alone and of two independent ones at once, each in a
+    warm worker process of ``pool`` (no shared work: anything below 2x is the machine)."""
+    alone = pool.submit(search_seconds, path, seed).result()
+    pair = [pool.submit(search_seconds, path, seed) for _ in range(2)]
+    return alone, max(f.result() for f in pair)
 
 
 def main() -> None:
@@ -86,7 +91,10 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args()
     phases = (False,) if args.no_posterior else (False, True)
+    pool = ProcessPoolExecutor(max_workers=2)
     for path in args.scenario:
+        for f in [pool.submit(search_seconds, path, args.seed) for _ in range(2)]:
+            f.result()  # both workers compiled and warm
         best: dict[tuple[bool, int], float] = {}
         answers: dict[tuple[bool, int], dict] = {}
         alone, pair = math.inf, math.inf
@@ -97,10 +105,8 @@ def main() -> None:
                     key = (posterior, workers)
                     best[key] = min(best.get(key, math.inf), r["wall_s"])
                     answers[key] = r
-            start = time.perf_counter()
-            run(path, 1, False, args.seed)
-            alone = min(alone, time.perf_counter() - start)
-            pair = min(pair, both_at_once(path, args.seed))
+            one, two = ceiling(pool, path, args.seed)
+            alone, pair = min(alone, one), min(pair, two)
         same = all(
             {k: v for k, v in answers[(p, 1)].items() if k != "wall_s"}
             == {k: v for k, v in answers[(p, 2)].items() if k != "wall_s"}
@@ -114,7 +120,7 @@ def main() -> None:
         print(
             f"  this machine's ceiling for 2 processes: {2 * alone / pair:.2f}x (two "
             f"independent one-worker searches at once, {pair:.2f} s, against one alone, "
-            f"{alone:.2f} s, each a whole process)"
+            f"{alone:.2f} s, in warm processes)"
         )
         print(f"  results with 1 and 2 workers identical: {same}")
 

@@ -6,6 +6,7 @@ pymrecon.io.results; drawn by pymrecon.plot.posterior."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -226,6 +227,12 @@ def derived_quantities(
     return names, units, out
 
 
+#: :func:`derived_quantities`, or anything that computes the same.
+Derive = Callable[
+    ["ReconstructionProblem", NDArray[np.float64]],
+    tuple[list[str], list[str], NDArray[np.float64]],
+]
+
 #: At most this many posterior samples are kept (evenly thinned), written and summarised.
 MAX_SAMPLES = 10_000
 
@@ -280,9 +287,12 @@ def summarise(
     hall_of_fame: list[tuple[NDArray[np.float64], float, float]],
     identifiability: dict[str, Any],
     speed_limits: dict[str, float] | None = None,
+    derive: Derive | None = None,
 ) -> Uncertainty:
     """The :class:`Uncertainty` of a sampled posterior. ``hall_of_fame``: the search's best
-    candidates as (gene vector, log-posterior, chi2), the best first."""
+    candidates as (gene vector, log-posterior, chi2), the best first. ``derive``: how the
+    :func:`derived_quantities` of the samples are computed (default: here; a runner's
+    workers may share them out, each vector's values being its own)."""
     space = problem.space
     names = list(space.names)
     widths = space.high - space.low
@@ -308,7 +318,7 @@ def summarise(
     if len(samples) > MAX_SAMPLES:
         rows = np.linspace(0, len(samples) - 1, MAX_SAMPLES).round().astype(int)
         samples, mode = samples[rows], mode[rows]
-    d_names, d_units, derived = derived_quantities(problem, samples)
+    d_names, d_units, derived = (derived_quantities if derive is None else derive)(problem, samples)
     all_names = tuple(names + d_names)
     units = tuple([unit_of(n) for n in names] + d_units)
     table = np.concatenate([samples, derived], axis=1)

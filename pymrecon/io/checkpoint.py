@@ -23,6 +23,7 @@ import hashlib
 import json
 import math
 import random
+import threading
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -110,7 +111,8 @@ def fingerprint(scenario: Scenario, settings: Any) -> Fingerprint:
 CHECKPOINT_INTERVAL_S = 1.0
 
 
-def write_checkpoint(path: str | Path, fingerprint_: Fingerprint, state: dict[str, Any]) -> None:
+def checkpoint_text(fingerprint_: Fingerprint, state: dict[str, Any]) -> str:
+    """The checkpoint file's text for ``state``."""
     data = {
         "format": FORMAT,
         "version": VERSION,
@@ -118,7 +120,90 @@ def write_checkpoint(path: str | Path, fingerprint_: Fingerprint, state: dict[st
         "fingerprint": fingerprint_.to_dict(),
         "state": state,
     }
-    write_text_atomic(path, json.dumps(data, separators=(",", ":")))
+    return json.dumps(data, separators=(",", ":"))
+
+
+def write_checkpoint(path: str | Path, fingerprint_: Fingerprint, state: dict[str, Any]) -> None:
+    write_text_atomic(path, checkpoint_text(fingerprint_, state))
+
+
+class CheckpointWriter:
+    """Writes a run's checkpoints from a thread of its own, so that the search does not
+    wait for the disk: :meth:`write` turns the state into the file's text at once (the
+    state is then the writer's, whatever the search changes next) and hands it over; the
+    thread writes it atomically, with its fsync. A state handed over while the one before
+    is still being written replaces any other that waits: the file always ends as the
+    last state given, once :meth:`flush` returns or the ``with`` block ends (at the end
+    of a run, and at a stop by signal, before the run says it stopped). What a resume
+    guarantees is unchanged: any checkpoint on disk continues to the same result; a crash
+    loses at most the state being written and the one waiting. An error writing (a full
+    disk) is raised in the run's thread, by the next :meth:`write` or :meth:`flush`."""
+
+    def __init__(self, path: str | Path, fingerprint_: Fingerprint) -> None:
+        self.path, self.fingerprint = Path(path), fingerprint_
+        self._lock = threading.Condition()
+        self._waiting: str | None = None
+        self._busy = False
+        self._error: BaseException | None = None
+        self._closed = False
+        self.written = 0  #: checkpoints written to disk
+        self._thread = threading.Thread(target=self._run, name="pymrecon-checkpoint", daemon=True)
+        self._thread.start()
+
+    def write(self, state: dict[str, Any]) -> None:
+        text = checkpoint_text(self.fingerprint, state)
+        with self._lock:
+            self._raise()
+            self._waiting = text
+            self._lock.notify_all()
+
+    def flush(self) -> None:
+        """Wait until the last state given is on disk (raising any error writing it)."""
+        with self._lock:
+            while self._waiting is not None or self._busy:
+                self._lock.wait()
+            self._raise()
+
+    def close(self) -> None:
+        try:
+            self.flush()
+        finally:
+            with self._lock:
+                self._closed = True
+                self._lock.notify_all()
+            self._thread.join()
+
+    def __enter__(self) -> CheckpointWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+
+    def _run(self) -> None:
+        while True:
+            with self._lock:
+                while self._waiting is None and not self._closed:
+                    self._lock.wait()
+                if self._waiting is None:
+                    return
+                text, self._waiting, self._busy = self._waiting, None, True
+            try:
+                write_text_atomic(self.path, text)
+                error = None
+            except BaseException as exc:  # handed to the run's thread
+                error = exc
+            with self._lock:
+                self._busy = False
+                if error is not None:
+                    self._error = error
+                else:
+                    self.written += 1
+                self._lock.notify_all()
 
 
 def read_checkpoint(path: str | Path, fingerprint_: Fingerprint) -> dict[str, Any]:

@@ -41,7 +41,18 @@ def split(items: Sequence[Any], parts: int) -> list[Sequence[Any]]:
 
 
 def evaluate_chunk(
-    problem: ReconstructionProblem, placed: bool, chunk: Sequence[Sequence[float]]
+    problem: ReconstructionProblem | Any, placed: bool, chunk: Sequence[Sequence[float]]
 ) -> list[Evaluation]:
-    """One chunk's evaluations (what a worker runs; module level, so it pickles)."""
+    """One chunk's evaluations (what a worker runs; module level, so it pickles). In this
+    process ``problem`` may be a :class:`~pymrecon.parallel.workers.Resident` wrapping it
+    (a worker gets the problem itself)."""
+    problem = getattr(problem, "value", problem)
     return problem.evaluate_many(chunk, placed=placed)
+
+
+def derived_chunk(problem: ReconstructionProblem | Any, vectors: Any) -> Any:
+    """:func:`pymrecon.inference.uncertainty.derived_quantities` of some vectors (what a
+    worker runs; ``problem`` as in :func:`evaluate_chunk`)."""
+    from pymrecon.inference.uncertainty import derived_quantities
+
+    return derived_quantities(getattr(problem, "value", problem), vectors)

@@ -120,6 +120,14 @@ class ExecutorRunner(_Closing):
         return out
 
 
+def held(runner: Runner, problem: ReconstructionProblem) -> Any:
+    """What to send the runner's workers for ``problem``: where they hold it from their
+    start (:class:`pymrecon.parallel.workers.Resident`), its key alone; else itself. The
+    tasks that take it unwrap it (``getattr(problem, "value", problem)``)."""
+    resident = getattr(runner, "resident", None)
+    return problem if resident is None else resident(problem)
+
+
 class BatchEvaluator:
     """Evaluates batches of candidates of ``problem`` through ``runner``: each batch cut
     into ``evaluation_spaces`` consecutive chunks (more above
@@ -159,6 +167,6 @@ class BatchEvaluator:
 
         if self.progress is not None:
             self.progress(0, len(vectors))
-        task = partial(evaluate_chunk, self.problem, placed)
+        task = partial(evaluate_chunk, held(self.runner, self.problem), placed)
         results = self.runner.map(task, parts, on_result=tick)
         return [e for part in results for e in part]

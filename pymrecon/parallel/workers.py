@@ -31,6 +31,7 @@ from pymrecon.parallel.chunks import MAX_SPACE_CANDIDATES, spaces_for
 __all__ = [
     "MAX_SPACE_CANDIDATES",
     "ProcessRunner",
+    "Resident",
     "WorkerError",
     "available_cores",
     "spaces_for",
@@ -94,11 +95,35 @@ def die_with_parent() -> None:
     threading.Thread(target=watch, name="pymrecon-parent-watch", daemon=True).start()
 
 
-def worker_init() -> None:
-    """Worker initialiser: signals are the main process's; die with it."""
+def worker_init(resident: dict[str, Any] | None = None) -> None:
+    """Worker initialiser: signals are the main process's; die with it; hold the
+    ``resident`` objects (see :class:`Resident`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     die_with_parent()
+    _RESIDENT.update(resident or {})
+
+
+#: The objects this worker process was given at its start, by key.
+_RESIDENT: dict[str, Any] = {}
+
+
+def _resident(key: str) -> Any:
+    return _RESIDENT[key]
+
+
+class Resident:
+    """Stands for an object every worker of a :class:`ProcessRunner` holds from its start
+    (``resident``): sent to a worker it pickles as its key alone, and unpickles there as
+    the object the worker holds, its caches warm. A task that names the scenario's
+    problem then costs neither its pickling nor its rebuilt caches (about 1 ms of a 10 ms
+    posterior batch). In this process it is only a wrapper: :attr:`value` is the object."""
+
+    def __init__(self, key: str, value: Any) -> None:
+        self.key, self.value = key, value
+
+    def __reduce__(self) -> tuple[Any, tuple[str]]:
+        return _resident, (self.key,)
 
 
 class WorkerError(RuntimeError):
@@ -146,12 +171,24 @@ class ProcessRunner:
     #: New pools a batch may need before the run gives up (each after a worker died).
     RETRIES = 2
 
-    def __init__(self, workers: int) -> None:
+    def __init__(self, workers: int, resident: dict[str, Any] | None = None) -> None:
         self.workers = workers
+        #: objects every worker holds from its start, by key (:meth:`resident`)
+        self._resident = dict(resident or {})
         self.executor = self._new()
 
     def _new(self) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(max_workers=self.workers, initializer=worker_init)
+        return ProcessPoolExecutor(
+            max_workers=self.workers, initializer=worker_init, initargs=(self._resident,)
+        )
+
+    def resident(self, value: Any) -> Any:
+        """What to send the workers for ``value``: a :class:`Resident` where they hold it
+        (given at the start: ``resident``), else ``value`` itself."""
+        for key, held in self._resident.items():
+            if held is value:
+                return Resident(key, value)
+        return value
 
     def map(
         self,
