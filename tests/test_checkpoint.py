@@ -470,9 +470,7 @@ def test_checkpoints_at_an_interval_keep_the_last_and_the_one_at_a_stop():
     assert run(0.0, stop_after=3) == [1, 2, 3]  # nothing pending: not written twice
 
 
-def test_the_checkpoint_writer_leaves_the_last_state_and_reports_a_failed_write(
-    tmp_path, scenario
-):
+def test_the_checkpoint_writer_leaves_the_last_state_and_reports_a_failed_write(tmp_path, scenario):
     """States handed to the writer thread end on disk as the last one given (those that
     waited behind a write in progress may be skipped, never reordered); a state changed
     after it was given is written as it was; a write that fails raises in the caller's
