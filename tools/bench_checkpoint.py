@@ -80,7 +80,7 @@ def main() -> None:
         print(
             f"{case}: "
             + "; ".join(
-                f"{m} {t:.2f} s ({written[m]} written, +{100 * (t / base - 1):.1f} %)"
+                f"{m} {t:.2f} s ({written[m]} written, {100 * (t / base - 1):+.1f} %)"
                 if m != "none"
                 else f"no checkpoint {t:.2f} s"
                 for m, t in best.items()

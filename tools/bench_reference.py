@@ -69,6 +69,7 @@ class Batch:
         crashes = [clear_of_obstacles(scenario, c, p) for c, p in zip(crashes, pres, strict=True)]
         physical = [i for i, c in enumerate(crashes) if c.feasible]
         self.starts = [all_starts(scenario, crashes[i], pres[i]) for i in physical]
+        self.physical_vectors = [vectors[i] for i in physical]
         self.restitution = [impacts[i].restitution for i in physical]
         self.friction = [impacts[i].secondary_friction for i in physical]
         flat = [s for c in self.starts for s in c]
@@ -108,14 +109,26 @@ class Batch:
         )
 
 
-def agreement(batch: Batch) -> tuple[int, float]:
-    """How many candidates rest within 1e-6 m of the reference's rest, and the median
-    distance of all (m)."""
+def distances(batch: Batch) -> np.ndarray:
+    """Each candidate's farthest vehicle from the reference's rest, m."""
     rests = batch.batched()
     final, _ = batch.reference()
     ours = np.concatenate([r.rest_position_m for r in rests])
-    apart = np.hypot(*(ours - final[:, 0:2]).T).reshape(len(batch), batch.per).max(axis=1)
-    return int(np.sum(apart < 1e-6)), float(np.median(apart))
+    return np.hypot(*(ours - final[:, 0:2]).T).reshape(len(batch), batch.per).max(axis=1)
+
+
+def timed(kinds, batches, repeats) -> dict:
+    """Best seconds of each kind over all batches, interleaved."""
+    for run in kinds.values():  # compile, warm the caches
+        run(batches[0])
+    best = dict.fromkeys(kinds, math.inf)
+    for _ in range(repeats):
+        for name, run in kinds.items():
+            start = time.perf_counter()
+            for b in batches:
+                run(b)
+            best[name] = min(best[name], time.perf_counter() - start)
+    return best
 
 
 def main() -> None:
@@ -140,17 +153,10 @@ def main() -> None:
             "batched": lambda b: b.batched(),
             "evaluation": lambda b, problem=problem: problem.evaluate_many(b.vectors),
         }
-        for run in kinds.values():  # compile, warm the caches
-            run(batches[0])
-        best = dict.fromkeys(kinds, math.inf)
-        for _ in range(args.repeats):
-            for name, run in kinds.items():
-                start = time.perf_counter()
-                for b in batches:
-                    run(b)
-                best[name] = min(best[name], time.perf_counter() - start)
+        best = timed(kinds, batches, args.repeats)
         steps = sum(int(np.sum(b.reference()[1])) for b in batches)
-        close, median = agreement(batches[0])
+        apart = [distances(b) for b in batches]
+        close, median = int(np.sum(apart[0] < 1e-6)), float(np.median(apart[0]))
         rate = {name: simulations / s for name, s in best.items()}
         print(
             f"{Path(path).name}: {simulations} simulations ({len(batches)} generations of "
@@ -168,6 +174,24 @@ def main() -> None:
             f"within 1e-6 m of the reference (median distance {median:.1e} m; the others "
             "touch again after parting)"
         )
+        free = [
+            Batch(
+                scenario,
+                problem,
+                [v for v, d in zip(b.physical_vectors, a, strict=True) if d < 1e-6],
+            )
+            for b, a in zip(batches, apart, strict=True)
+        ]
+        free = [b for b in free if len(b)]
+        n_free = sum(map(len, free))
+        if n_free < simulations:  # the same, on the candidates that never touch again
+            some = {k: kinds[k] for k in ("reference", "batched")}
+            best = timed(some, free, args.repeats)
+            print(
+                f"  the {n_free} candidates that do not touch again alone: batched "
+                f"{n_free / best['batched']:.0f} simulations/s, "
+                f"{best['batched'] / best['reference']:.2f}x the reference"
+            )
 
 
 if __name__ == "__main__":
