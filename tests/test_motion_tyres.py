@@ -150,3 +150,28 @@ def test_a_second_model_slides_as_its_closed_form_says():
     )
     for r in many:
         np.testing.assert_allclose(r.rest_position_m, m.rest_position_m, rtol=0, atol=1e-8)
+
+
+def test_records_made_once_a_process_are_the_same_to_the_bit():
+    """The motion model makes each (vehicle, wheels, road) record once a process: made
+    again from the cache, alone or among others, it equals a record made afresh bit for
+    bit; another step, road or mass is another record."""
+    from pymrecon.motion.pymunk import motion_model
+
+    car, heavy = make_car(mass_kg=1234.5), make_car(mass_kg=1800.0)
+    start = BodyStart(car, np.zeros(2), 0.3, np.array([4.0, 1.0]), 0.2)
+    other = BodyStart(heavy, np.ones(2), -0.1, np.array([-3.0, 2.0]), -0.5)
+    motion_model._RECORDS.clear()
+    fresh = MotionModel.of([start], SCENE, 0.002).constants
+    cached = len(motion_model._RECORDS)
+    again = MotionModel.of([other, start, other], SCENE, 0.002).constants
+    assert len(motion_model._RECORDS) == cached + 1  # only the heavy car's is new
+    assert fresh.tobytes() == again[1:2].tobytes()
+    motion_model._RECORDS.clear()
+    together = MotionModel.of([other, start, other], SCENE, 0.002).constants
+    assert together.tobytes() == again.tobytes()  # made afresh, in one group: the same
+    for changed in (
+        MotionModel.of([start], SCENE, 0.001).constants,
+        MotionModel.of([start], Scene(mu=0.5, g_mps2=9.81), 0.002).constants,
+    ):
+        assert changed.tobytes() != fresh.tobytes()

@@ -118,50 +118,84 @@ class MotionModel:
                 seen[ids] = j
             index[i] = j
         records = list(distinct)
-        by_road: dict[Scene, list[int]] = {}  # the records of each road, in order
-        for j, (_, _, road) in enumerate(records):
-            by_road.setdefault(road, []).append(j)
-        per_vehicle: dict[str, NDArray[Any]] = {}
-        for road, rows in by_road.items():
-            bodies = [_Body(records[j][0], records[j][1]) for j in rows]
-            values = tyre_model.constants(bodies, road.mu, road.g_mps2, dt)
-            values["wheels"] = np.stack([b.wheels_local() for b in bodies])
-            values["mu"] = np.full(len(rows), road.mu)
-            if road.mu_min < road.mu:  # a wheel may stand on less friction
-                for name in ("speed_threshold", "yaw_threshold"):
-                    values[name] = np.asarray(values[name]) * (road.mu_min / road.mu)
-            for name, v in values.items():
-                if name not in per_vehicle:
-                    per_vehicle[name] = np.empty((len(records), *np.shape(v)[1:]))
-                per_vehicle[name][rows] = v
-        # as Chipmunk keeps them (cpBodySetMass, cpBodySetMoment): 1 / m, 1 / I
-        per_vehicle["inverse_mass"] = np.array([1.0 / v.mass_kg for v, _, _ in records])
-        per_vehicle["inverse_inertia"] = np.array([1.0 / v.yaw_inertia_kgm2 for v, _, _ in records])
-        per_vehicle["box"] = np.array(
-            [
-                (
-                    0.5 * (v.cm_to_front_m - v.cm_to_rear_m),
-                    0.0,
-                    0.5 * (v.cm_to_front_m + v.cm_to_rear_m),
-                    v.half_width_m,
-                )
-                for v, _, _ in records
-            ]
-        )
-        k = np.empty(len(starts), dtype=kernel.constants_dtype(tyre_model))
-        for name, values in per_vehicle.items():
-            k[name] = values[index]
+        dtype = kernel.constants_dtype(tyre_model)
+        table = np.zeros(len(records), dtype=dtype)
+        todo = []  # the records not made before in this process
+        for j, record in enumerate(records):
+            row = _RECORDS.get((dtype, dt, record))
+            if row is None:
+                todo.append(j)
+            else:
+                table[j] = row
+        if todo:
+            _fill(table, todo, [records[j] for j in todo], tyre_model, dt)
+            if len(_RECORDS) > _MOST_RECORDS:
+                _RECORDS.clear()
+            for j in todo:
+                _RECORDS[(dtype, dt, records[j])] = table[j].copy()
+        k = table[index]
         k["aero"] = np.array(
             [aero_of(s, road) for s, road in zip(starts, scenes, strict=True)]
         ).reshape(-1, 3)
-        missing = set(k.dtype.names or ()) - set(per_vehicle) - {"aero"}
-        if missing:
-            raise ValueError(f"tyre model {tyre_model.name!r} gives no {sorted(missing)}")
         k.flags.writeable = False
         return cls(tyre_model, dt, k)
 
     def __len__(self) -> int:
         return len(self.constants)
+
+
+#: Every record of constants made in this process, by (dtype, dt, (vehicle, wheels, road)):
+#: a population repeats the same few, and each is a function of its key alone (every
+#: field is computed vehicle by vehicle), so a record made again is the same to the bit.
+_RECORDS: dict[tuple[Any, ...], Any] = {}
+#: The cache is emptied when it grows past this (masses searched make a record a mass).
+_MOST_RECORDS = 4096
+
+
+def _fill(
+    table: NDArray[Any],
+    rows: Sequence[int],
+    records: Sequence[tuple[Vehicle, Wheels | None, Scene]],
+    tyre_model: TyreModel,
+    dt: float,
+) -> None:
+    """The records of ``table`` at ``rows``, made from their (vehicle, wheels, road), all
+    but the aero terms (each start's own)."""
+    by_road: dict[Scene, list[int]] = {}  # the records of each road, in order
+    for n, (_, _, road) in enumerate(records):
+        by_road.setdefault(road, []).append(n)
+    per_vehicle: dict[str, NDArray[Any]] = {}
+    for road, those in by_road.items():
+        bodies = [_Body(records[n][0], records[n][1]) for n in those]
+        values = tyre_model.constants(bodies, road.mu, road.g_mps2, dt)
+        values["wheels"] = np.stack([b.wheels_local() for b in bodies])
+        values["mu"] = np.full(len(those), road.mu)
+        if road.mu_min < road.mu:  # a wheel may stand on less friction
+            for name in ("speed_threshold", "yaw_threshold"):
+                values[name] = np.asarray(values[name]) * (road.mu_min / road.mu)
+        for name, v in values.items():
+            if name not in per_vehicle:
+                per_vehicle[name] = np.empty((len(records), *np.shape(v)[1:]))
+            per_vehicle[name][those] = v
+    # as Chipmunk keeps them (cpBodySetMass, cpBodySetMoment): 1 / m, 1 / I
+    per_vehicle["inverse_mass"] = np.array([1.0 / v.mass_kg for v, _, _ in records])
+    per_vehicle["inverse_inertia"] = np.array([1.0 / v.yaw_inertia_kgm2 for v, _, _ in records])
+    per_vehicle["box"] = np.array(
+        [
+            (
+                0.5 * (v.cm_to_front_m - v.cm_to_rear_m),
+                0.0,
+                0.5 * (v.cm_to_front_m + v.cm_to_rear_m),
+                v.half_width_m,
+            )
+            for v, _, _ in records
+        ]
+    )
+    missing = set(table.dtype.names or ()) - set(per_vehicle) - {"aero"}
+    if missing:
+        raise ValueError(f"tyre model {tyre_model.name!r} gives no {sorted(missing)}")
+    for name, values in per_vehicle.items():
+        table[name][list(rows)] = values
 
 
 def aero_of(start: BodyStart, scene: Scene) -> tuple[float, float, float]:
