@@ -3,10 +3,12 @@
 Each candidate's N vehicles are placed on its own cell of a grid far apart, and its shapes
 only collide with shapes of the same candidate (collision filters), so candidates never
 touch each other; within a candidate any two vehicles may touch, as in
-:func:`pymrecon.motion.pymunk.engine.simulate_motion`. Every step reads all bodies as
-``pymunk.batch`` does, computes every tyre force and every pair's gap in the compiled
-kernel (pymrecon.core.kernel) and writes the forces back, all in compiled code
-(:meth:`pymrecon.motion.pymunk.stepper.Stepper.run`). A candidate whose vehicles are all
+:func:`pymrecon.motion.pymunk.engine.simulate_motion`. Every step computes every tyre
+force and every pair's gap in the compiled kernel (pymrecon.core.kernel), which also
+integrates the bodies no other is near; the few that may touch another are in the space,
+written, stepped and read back as ``pymunk.batch`` does, all in compiled code
+(:meth:`pymrecon.motion.pymunk.stepper.Stepper.run`). A vehicle's Pymunk body and shape
+are made only when it first comes near another. A candidate whose vehicles are all
 at rest leaves the space and the work, at a cost that does not grow with the candidates
 left (:meth:`pymrecon.motion.pymunk.stepper.Stepper.remove`).
 

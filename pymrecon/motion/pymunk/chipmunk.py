@@ -6,15 +6,19 @@ arrays), their column layout, and three ways to go faster than the public calls:
 
 - :class:`DirectChipmunk`: the Chipmunk calls of a batched read, write and step with their
   arguments built once (about 8 us less Python a step);
-- :func:`run_steps`: many steps in compiled code, calling Chipmunk through ctypes pointers
-  and the kernel (pymrecon.core.kernel.step) without returning to Python;
-- removal mirrored: the steppers' rows follow Chipmunk's body array as bodies leave.
+- :func:`run_steps`: many steps in compiled code, the kernel (pymrecon.core.kernel.step and
+  integrate) and, for the bodies in the space, Chipmunk through ctypes pointers, without
+  returning to Python (:func:`gather` and :func:`scatter` move the forces and states
+  between the steppers' rows and Chipmunk's);
+- removal mirrored: the list of the bodies in the space follows Chipmunk's body array as
+  bodies leave (pymrecon.motion.pymunk.pairs.VehiclePairs.engine).
 
 Each rests on Pymunk internals, so each is checked by a probe, run once in a process on
 first use (functools.cache), never at import: :func:`batch_layout`, :func:`direct_ok`,
 :func:`compiled_loop_ok`, :func:`removal_mirrored`. A probe that fails (or raises) sends
-the steppers to the public ``pymunk.batch`` and ``Space.step`` path (or to a new layout
-of every row), which gives the same results bit for bit (tests/test_motion_paths.py).
+the steppers to the public ``pymunk.batch`` and ``Space.step`` path (or to reading the
+order of the bodies in the space again), which gives the same results bit for bit
+(tests/test_motion_paths.py).
 """
 
 from __future__ import annotations
