@@ -42,7 +42,7 @@ from pymrecon.inference.result import ReconstructionResult, Solution, scenario_w
 from pymrecon.inference.uncertainty import NEGLIGIBLE_MODE, Chain, Uncertainty, summarise
 from pymrecon.model.quantities import SPEED_MAX_KMH
 from pymrecon.model.scenario import Scenario
-from pymrecon.parallel.chunks import derived_chunk, split
+from pymrecon.parallel.chunks import derived_chunk, evaluate_chunk, split, whitened_chunk
 from pymrecon.parallel.runner import (
     BatchEvaluator,
     BatchProgress,
@@ -419,17 +419,28 @@ class _Search:
             if s.at_rest
         ]
         fame.sort(key=lambda f: -f[1])
+        # the few candidates below, each batch one space (as in this process) on a worker,
+        # whose kernels are loaded: the results are the same wherever they run
+        run, sent = self.evaluate.runner, held(self.evaluate.runner, problem)
+
+        def evaluate_one_space(vectors: list[list[float]]) -> list[Evaluation]:
+            return run.map(partial(evaluate_chunk, sent, False), [vectors])[0]
+
+        def whitened_one_space(vectors: list[list[float]]) -> NDArray[np.float64]:
+            return run.map(partial(whitened_chunk, sent), [vectors])[0]
+
         basins = distinct_basins(
             problem,
             log_posterior,
             [f[0] for f in fame],
             [f[1] for f in fame],
             settings.posterior_modes,
+            evaluate=evaluate_one_space,
         )
         d = len(space)
         walkers = settings.walkers_for(d)
         rng = np.random.default_rng(settings.seed)
-        jacobians = [jacobian(problem.whitened_many, fame[b][0], prior.support) for b in basins]
+        jacobians = [jacobian(whitened_one_space, fame[b][0], prior.support) for b in basins]
         starts = np.stack(
             [
                 laplace_starts(fame[b][0], j, prior, walkers, rng)
@@ -523,6 +534,7 @@ def distinct_basins(
     vectors: Sequence[Any],
     log_posteriors: Sequence[float],
     most: int,
+    evaluate: Callable[[list[list[float]]], list[Evaluation]] | None = None,
 ) -> list[int]:
     """The candidates (indices; ``vectors`` best first) that each start a basin of the
     posterior: one whose posterior density is within e^NEGLIGIBLE_MODE of the best's and
@@ -530,7 +542,9 @@ def distinct_basins(
     more than e^BASIN_DIP below the lower of the two (checked at BASIN_CHECKS points; two
     candidates within BASIN_DISTANCE of every gene's range are one basin without a check);
     at most ``most``. The candidates' own evaluations are not redone: the checks are
-    simulated here, in this process."""
+    simulated by ``evaluate`` (default: ``problem.evaluate_many``, here), each line in one
+    space."""
+    evaluate = problem.evaluate_many if evaluate is None else evaluate
     space = problem.space
     widths = space.high - space.low
     periods = np.array([period_of(space, n) for n in space.names])
@@ -551,7 +565,7 @@ def distinct_basins(
             t = np.linspace(0.0, 1.0, BASIN_CHECKS + 2)[1:-1, None]
             line = np.asarray(vectors[j], dtype=float) + t * delta
             line = log_posterior.prior.support.wrap(line)
-            values = log_posterior(line, problem.evaluate_many(line.tolist()))
+            values = log_posterior(line, evaluate(line.tolist()))
             if np.all(values >= min(lp, log_posteriors[j]) - BASIN_DIP):
                 joined = True
                 break

@@ -56,3 +56,9 @@ def derived_chunk(problem: ReconstructionProblem | Any, vectors: Any) -> Any:
     from pymrecon.inference.uncertainty import derived_quantities
 
     return derived_quantities(getattr(problem, "value", problem), vectors)
+
+
+def whitened_chunk(problem: ReconstructionProblem | Any, chunk: Sequence[Sequence[float]]) -> Any:
+    """One chunk's whitened residuals (ReconstructionProblem.whitened_many, one space;
+    ``problem`` as in :func:`evaluate_chunk`)."""
+    return getattr(problem, "value", problem).whitened_many(chunk)
