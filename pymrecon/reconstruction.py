@@ -586,11 +586,9 @@ BASIN_CHECKS = 3
 BASIN_DIP = 2.0
 
 
-def _solution(problem: ReconstructionProblem | Any, vector: Sequence[float]) -> Solution:
+def _solution(problem: ReconstructionProblem, vector: Sequence[float]) -> Solution:
     """A candidate simulated again on its own (the one-candidate path), in physical terms
-    (``problem``, or the :func:`~pymrecon.parallel.runner.held` form of it: a worker runs
-    this)."""
-    problem = getattr(problem, "value", problem)
+    (a worker may run this)."""
     forward = problem.forward(vector)
     _, impact = problem.space.decode(vector)
     return Solution(

@@ -151,7 +151,7 @@ def test_workers_that_keep_dying_end_the_run_with_an_honest_error():
 
 
 def _identity_of(held, _item):
-    return id(getattr(held, "value", held)), type(getattr(held, "value", held)).__name__
+    return id(held), type(held).__name__
 
 
 def test_workers_hold_the_problem_from_their_start_and_tasks_send_its_key_alone():

@@ -41,24 +41,20 @@ def split(items: Sequence[Any], parts: int) -> list[Sequence[Any]]:
 
 
 def evaluate_chunk(
-    problem: ReconstructionProblem | Any, placed: bool, chunk: Sequence[Sequence[float]]
+    problem: ReconstructionProblem, placed: bool, chunk: Sequence[Sequence[float]]
 ) -> list[Evaluation]:
-    """One chunk's evaluations (what a worker runs; module level, so it pickles). In this
-    process ``problem`` may be a :class:`~pymrecon.parallel.workers.Resident` wrapping it
-    (a worker gets the problem itself)."""
-    problem = getattr(problem, "value", problem)
+    """One chunk's evaluations (what a worker runs; module level, so it pickles)."""
     return problem.evaluate_many(chunk, placed=placed)
 
 
-def derived_chunk(problem: ReconstructionProblem | Any, vectors: Any) -> Any:
+def derived_chunk(problem: ReconstructionProblem, vectors: Any) -> Any:
     """:func:`pymrecon.inference.uncertainty.derived_quantities` of some vectors (what a
-    worker runs; ``problem`` as in :func:`evaluate_chunk`)."""
+    worker runs)."""
     from pymrecon.inference.uncertainty import derived_quantities
 
-    return derived_quantities(getattr(problem, "value", problem), vectors)
+    return derived_quantities(problem, vectors)
 
 
-def whitened_chunk(problem: ReconstructionProblem | Any, chunk: Sequence[Sequence[float]]) -> Any:
-    """One chunk's whitened residuals (ReconstructionProblem.whitened_many, one space;
-    ``problem`` as in :func:`evaluate_chunk`)."""
-    return getattr(problem, "value", problem).whitened_many(chunk)
+def whitened_chunk(problem: ReconstructionProblem, chunk: Sequence[Sequence[float]]) -> Any:
+    """One chunk's whitened residuals (ReconstructionProblem.whitened_many, one space)."""
+    return problem.whitened_many(chunk)

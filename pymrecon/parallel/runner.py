@@ -122,8 +122,8 @@ class ExecutorRunner(_Closing):
 
 def held(runner: Runner, problem: ReconstructionProblem) -> Any:
     """What to send the runner's workers for ``problem``: where they hold it from their
-    start (:class:`pymrecon.parallel.workers.Resident`), its key alone; else itself. The
-    tasks that take it unwrap it (``getattr(problem, "value", problem)``)."""
+    start (:class:`pymrecon.parallel.workers.Resident`), its key alone, which a worker
+    unpickles as the problem itself; else the problem."""
     resident = getattr(runner, "resident", None)
     return problem if resident is None else resident(problem)
 

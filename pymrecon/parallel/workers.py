@@ -117,10 +117,10 @@ class Resident:
     (``resident``): sent to a worker it pickles as its key alone, and unpickles there as
     the object the worker holds, its caches warm. A task that names the scenario's
     problem then costs neither its pickling nor its rebuilt caches (about 1 ms of a 10 ms
-    posterior batch). In this process it is only a wrapper: :attr:`value` is the object."""
+    posterior batch). Only tasks sent to the workers carry one."""
 
-    def __init__(self, key: str, value: Any) -> None:
-        self.key, self.value = key, value
+    def __init__(self, key: str) -> None:
+        self.key = key
 
     def __reduce__(self) -> tuple[Any, tuple[str]]:
         return _resident, (self.key,)
@@ -187,7 +187,7 @@ class ProcessRunner:
         (given at the start: ``resident``), else ``value`` itself."""
         for key, held in self._resident.items():
             if held is value:
-                return Resident(key, value)
+                return Resident(key)
         return value
 
     def map(

@@ -165,8 +165,7 @@ class VehiclePairs:
             self._pairs_of[b].append(p)
         self._counted = [False] * npairs  #: near pairs counted in _near_pairs
         self._near_pairs = [0] * n  #: near released pairs of each body
-        self.present = [False] * n  #: body and shape in the space
-        #: the same, for the step kernel (pymrecon.core.kernel: in_engine)
+        #: body and shape in the space (the step kernel's in_engine)
         self.in_engine = np.zeros(n, dtype=bool)
         #: the bodies in the space, in Chipmunk's order (that of its batched reads)
         self.engine: list[int] = []
@@ -296,19 +295,17 @@ class VehiclePairs:
         """The body and its shape in the space exactly while it has a near pair (always,
         with ``always``)."""
         wanted = self._always or self._near_pairs[body] > 0
-        if wanted != self.present[body]:
+        if wanted != self.in_engine[body]:
             self._join(body) if wanted else self._leave(body)
 
     def _join(self, i: int) -> None:
         self.space.add(*self.body(i))
-        self.present[i] = True
         self.in_engine[i] = True
         self.engine.append(i)  # cpSpaceAddBody: at the end of the body array
         self.entered.append(i)
 
     def _leave(self, i: int) -> None:
         self.space.remove(*self.body(i))
-        self.present[i] = False
         self.in_engine[i] = False
         if chipmunk.removal_mirrored():  # cpArrayDeleteObj: the last body takes its place
             r = self.engine.index(i)
@@ -334,7 +331,7 @@ class VehiclePairs:
         """Take these bodies and their shapes out of the space where present (in this
         order); their pairs are gone, and a partner left with no near pair leaves it too."""
         for i in bodies:
-            if self.present[i]:
+            if self.in_engine[i]:
                 self._leave(i)
         gone = set(bodies)
         for i in bodies:
