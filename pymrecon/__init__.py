@@ -10,13 +10,11 @@ diagnostics, warnings). Names are imported lazily, so ``pymrecon.core`` stays fr
 from __future__ import annotations
 
 import importlib
-from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
-try:
-    __version__ = version("pymrecon")
-except PackageNotFoundError:  # a source tree that is not installed
-    __version__ = "0+unknown"
+#: The one statement of the version (pyproject.toml reads it from here; importing
+#: importlib.metadata to ask the installed package would cost a short command 30 ms).
+__version__ = "0.1.0"
 
 _EXPORTS = {
     "ForwardResult": "pymrecon.forward",

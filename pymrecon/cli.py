@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from pymrecon import __version__
-from pymrecon.errors import InputError
+from pymrecon.errors import InputError, WorkerError
 from pymrecon.io import jsontext
 
 EXIT_INPUT = 2
@@ -197,9 +197,32 @@ def _format_simulation(data: dict[str, Any], residuals: bool = True) -> str:
     return "\n".join(lines)
 
 
+#: The most body-steps (bodies x steps to the time limit) that ``simulate`` runs with its
+#: kernels as Python: about 30 us a body-step, against some 10 us compiled and about 1 s
+#: for Numba's import and cache. Up to this many, interpreted is never much slower and
+#: usually several times quicker (a motion rarely runs to its time limit).
+INTERPRET_BODY_STEPS = 32_000
+
+
+def _choose_kernels(scenario: Any, dt_s: float | None) -> None:
+    """Interpreted kernels for a simulation short enough (:data:`INTERPRET_BODY_STEPS`),
+    else compiled (pymrecon.core.jit; PYMRECON_KERNELS overrides either: the same results
+    to the bit)."""
+    from pymrecon.core import jit
+
+    dt = dt_s if dt_s is not None and dt_s > 0 else scenario.simulation.dt_s
+    steps = scenario.simulation.time_limit_s / dt
+    if steps * len(scenario.vehicles) <= INTERPRET_BODY_STEPS:
+        jit.interpret()
+    jit.mode()
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
+    from pymrecon.core import jit
+
+    jit.defer()  # compiled or interpreted: chosen once the scenario says how long it runs
     from pymrecon.forward import fill_crush_stiffness, simulate
     from pymrecon.inference.synthetic import extra_evidence_of, parse_items
     from pymrecon.io.atomic import write_bytes_atomic
@@ -217,6 +240,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from pymrecon.model.scenario import FRAME_RATE_RANGE_HZ
 
     scenario = load_scenario(args.scenario)
+    _choose_kernels(scenario, args.dt)
     # checked before anything is simulated or written
     items = parse_items(args.with_evidence, scenario) if args.with_evidence is not None else []
     chosen: dict[str, float] = {}
@@ -1497,8 +1521,6 @@ def _main(argv: Sequence[str] | None) -> int:
     args = parser.parse_args(argv)
     if getattr(args, "write_evidence", None) == "":
         args.write_evidence = args.scenario
-    from pymrecon.parallel.workers import WorkerError
-
     logging.basicConfig(format="pymrecon: %(message)s", level=logging.WARNING)
     for handler in logging.getLogger().handlers:
         if not any(isinstance(f, _EndsProgressLine) for f in handler.filters):

@@ -21,3 +21,7 @@ class InputError(ValueError):
         """The same error with its field nested under ``prefix`` and a source file."""
         field = f"{prefix}.{self.field}" if prefix and self.field else (prefix or self.field)
         return InputError(field, self.problem, source or self.source)
+
+
+class WorkerError(RuntimeError):
+    """Worker processes kept dying: the run stops (its last checkpoint is kept)."""

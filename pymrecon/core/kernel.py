@@ -29,10 +29,10 @@ from functools import cache
 from typing import Any
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from pymrecon.core import tyre_models, zones
+from pymrecon.core.jit import njit
 from pymrecon.core.tyre_models import TyreModel, source_digest, tyre_forces
 
 #: The fields every body's constants record starts with (float64; shape () a scalar),

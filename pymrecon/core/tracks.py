@@ -30,9 +30,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from pymrecon.core import jit
+from pymrecon.core.jit import njit
 from pymrecon.core.tyre_models import source_digest
 
 Vec = NDArray[np.float64]
@@ -269,9 +270,9 @@ class Accumulators:
             s.pose_vehicle,
             s.pose_target,
             s.pose_sigma,
-            self.marks,
+            jit.writable_records(self.marks),
             self.sample_min,
-            self.poses,
+            jit.writable_records(self.poses),
         )
         assert args[_STRIDE] is s.stride
         return args

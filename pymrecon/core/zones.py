@@ -15,8 +15,9 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
+
+from pymrecon.core.jit import njit
 
 Array = NDArray[np.float64]
 

@@ -15,8 +15,8 @@ from dataclasses import MISSING, fields
 from pathlib import Path
 from typing import Any
 
-import tomlkit
-
+# tomlkit (for writing TOML) is imported by the functions that write: reading needs
+# only tomllib, and tomlkit's import would cost `pymrecon simulate` a tenth of its time.
 from pymrecon import __version__
 from pymrecon.core.frames import local_to_global
 from pymrecon.core.outline import FACES
@@ -892,6 +892,8 @@ def write_evidence(
     """Replace the [evidence] of a scenario file (``evidence`` by vehicle name), keeping its
     comments and layout; with ``dt_s``, also set [simulation] dt_s (the time step that
     produced the evidence)."""
+    import tomlkit
+
     text = Path(path).read_text(encoding="utf-8")
     doc = tomlkit.parse(text)
     if dt_s is not None:
@@ -932,6 +934,7 @@ def _evidence_table(
     """[evidence] (``head``: its first keys) of these rest markers (by vehicle, in the
     order of ``names``) and extra evidence, every value written (sigmas too, the defaults
     as the values used)."""
+    import tomlkit
 
     def num(v: float) -> float:
         return round(v, digits) if digits is not None else v
@@ -974,6 +977,8 @@ def _evidence_table(
 
 
 def _add_vehicle_extra(table: Any, ev: VehicleEvidence, pt: Any) -> None:
+    import tomlkit
+
     if ev.direction is not None:
         table.add(
             "direction",
@@ -1021,6 +1026,8 @@ def scenario_to_toml(scenario: Scenario) -> str:
     to rounding). Every value is written, defaults too, so the file says all it assumes
     (but for what only changes the layout: an empty name, a wheel's state when the common
     one, a braking fraction no wheel takes when 0)."""
+    import tomlkit
+
     doc = tomlkit.document()
     doc.add(tomlkit.comment(f"written by pymrecon {__version__}"))
     doc.add("name", scenario.name)
@@ -1089,6 +1096,8 @@ def scenario_to_toml(scenario: Scenario) -> str:
 def _scene_table(scene: Scene) -> Any:
     """[scene], its [[scene.zones]] and [[scene.obstacles]] (an empty name and an
     obstacle's zero radius left out; the contact coefficients written, defaults too)."""
+    import tomlkit
+
     table = tomlkit.table()
     for name in ("mu", "g_mps2", "air_density_kgpm3"):
         table.add(name, getattr(scene, name))
@@ -1123,6 +1132,8 @@ def _wheels_table(w: Wheels) -> Any:
     """[vehicles.NAME.wheels] of ``w``: the states compactly (a common ``state`` and the
     wheels that differ), the vehicle's braking fraction when some wheel takes it (or it
     is not 0), its steer and tyre data always, and [after] if the states change."""
+    import tomlkit
+
     table = tomlkit.table()  # (the first phase steers by the vehicle's steer: Wheels)
     _add_phase(table, w.phase, ("locked",) * 4)
     if w.has_braked or w.braking != 0.0:
@@ -1178,6 +1189,8 @@ def _offset(offset_m: float) -> float:
 
 
 def _values(obj: Any) -> Any:
+    import tomlkit
+
     table = tomlkit.table()
     for f in fields(obj):
         table.add(f.name, getattr(obj, f.name))
@@ -1185,6 +1198,8 @@ def _values(obj: Any) -> Any:
 
 
 def _inline(values: dict[str, Any]) -> Any:
+    import tomlkit
+
     table = tomlkit.inline_table()
     table.update(values)
     return table
@@ -1203,6 +1218,8 @@ def _bound_item(bound: Bound, low: float, high: float, likely: float | None) -> 
 
 
 def _search_table(scenario: Scenario) -> Any:
+    import tomlkit
+
     search = scenario.search
     assert search is not None
     table = tomlkit.table()

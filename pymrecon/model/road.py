@@ -20,7 +20,7 @@ from typing import Literal
 
 import numpy as np
 
-from pymrecon.core.zones import inside
+from pymrecon.core import zones
 from pymrecon.errors import InputError
 from pymrecon.model.evidence import polygon_area
 from pymrecon.model.quantities import MU_MAX, check_point
@@ -168,7 +168,7 @@ class Obstacle:
             dx, dy = bx - ax, by - ay
             t = max(0.0, min(1.0, ((x - ax) * dx + (y - ay) * dy) / (dx * dx + dy * dy)))
             best = min(best, math.hypot(x - ax - t * dx, y - ay - t * dy))
-        if self.kind == "polygon" and inside(np.asarray(pts), len(pts), x, y):
+        if self.kind == "polygon" and zones.inside(np.asarray(pts), len(pts), x, y):
             return -best
         return best - self.radius_m
 

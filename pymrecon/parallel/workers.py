@@ -26,6 +26,7 @@ from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, TypeVar
 
+from pymrecon.errors import WorkerError
 from pymrecon.parallel.chunks import MAX_SPACE_CANDIDATES, spaces_for
 
 __all__ = [
@@ -124,10 +125,6 @@ class Resident:
 
     def __reduce__(self) -> tuple[Any, tuple[str]]:
         return _resident, (self.key,)
-
-
-class WorkerError(RuntimeError):
-    """Worker processes kept dying: the run stops (its last checkpoint is kept)."""
 
 
 def _how_it_died(exit_codes: Sequence[int]) -> str:

@@ -47,9 +47,9 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
-from numba import types
-from numba.extending import overload
 from numpy.typing import NDArray
+
+from pymrecon.core import jit
 
 Array = NDArray[np.float64]
 #: (name, shape) of a float64 field of a body's constants record; shape () for a scalar.
@@ -117,11 +117,18 @@ def register(model: TyreModel) -> TyreModel:
 
 def model_of(dtype: np.dtype[Any]) -> TyreModel:
     """The registered model of a body constants record dtype."""
+    model = _BY_DTYPE.get(dtype)
+    if model is not None:
+        return model
     for name in dtype.names or ():
         title = dtype.fields[name][2] if len(dtype.fields[name]) > 2 else None  # type: ignore[index]
         if title in _MODELS:
+            _BY_DTYPE[dtype] = _MODELS[title]
             return _MODELS[title]
     raise LookupError(f"no registered tyre model in the record {dtype}")
+
+
+_BY_DTYPE: dict[np.dtype[Any], TyreModel] = {}  #: model_of's answers
 
 
 def tyre_forces(
@@ -136,22 +143,32 @@ def tyre_forces(
     torque: float,
 ) -> tuple[float, float, float]:
     """The tyre forces of one body by its model (``body_forces`` of the model whose record
-    ``k`` is). In compiled code Numba resolves the model when it compiles."""
+    ``k`` is). In compiled code Numba resolves the model when it compiles; interpreted
+    (pymrecon.core.jit), it is looked up by the record's dtype."""
     model = model_of(k.dtype)
     return model.body_forces(k, t, grip, u, v, omega, fu, fv, torque)  # type: ignore[no-any-return]
 
 
-@overload(tyre_forces, jit_options={"nogil": True})
-def _tyre_forces(k, t, grip, u, v, omega, fu, fv, torque):  # type: ignore[no-untyped-def]
-    if not isinstance(k, types.Record):
-        return None
-    titles = {field.title for field in k.fields.values()}
-    models = [m for title, m in _MODELS.items() if title in titles]
-    if len(models) != 1:
-        raise TypeError(f"no registered tyre model in the record {k}")
-    body_forces = models[0].body_forces
+def _register_overload() -> None:
+    """Teach Numba :func:`tyre_forces` (compiled kernels only: Numba is not imported
+    otherwise)."""
+    from numba import types
+    from numba.extending import overload
 
-    def impl(k, t, grip, u, v, omega, fu, fv, torque):  # type: ignore[no-untyped-def]
-        return body_forces(k, t, grip, u, v, omega, fu, fv, torque)
+    @overload(tyre_forces, jit_options={"nogil": True})
+    def _tyre_forces(k, t, grip, u, v, omega, fu, fv, torque):  # type: ignore[no-untyped-def]
+        if not isinstance(k, types.Record):
+            return None
+        titles = {field.title for field in k.fields.values()}
+        models = [m for title, m in _MODELS.items() if title in titles]
+        if len(models) != 1:
+            raise TypeError(f"no registered tyre model in the record {k}")
+        body_forces = jit.current(models[0].body_forces)  # compiled after a deferred choice
 
-    return impl
+        def impl(k, t, grip, u, v, omega, fu, fv, torque):  # type: ignore[no-untyped-def]
+            return body_forces(k, t, grip, u, v, omega, fu, fv, torque)
+
+        return impl
+
+
+jit.when_compiled(_register_overload)

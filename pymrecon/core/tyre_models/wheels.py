@@ -34,10 +34,10 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from numba import njit
 from numpy.typing import NDArray
 
 from pymrecon.core import tyres
+from pymrecon.core.jit import njit
 from pymrecon.core.tyre_models import Array, TyreModel, VehicleLike, register
 
 #: The model's fields of a body's constants record (wheels in the order FL, FR, RL, RR;

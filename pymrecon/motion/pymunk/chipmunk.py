@@ -32,10 +32,10 @@ from typing import Any
 import numpy as np
 import pymunk
 import pymunk.batch as batch
-from numba import njit
 from numpy.typing import NDArray
 
-from pymrecon.core import kernel, tracks
+from pymrecon.core import jit, kernel, tracks
+from pymrecon.core.jit import njit
 
 READ_FIELDS = (
     batch.BodyFields.POSITION
@@ -220,7 +220,10 @@ def chipmunk_pointers() -> tuple[object, object]:
 @cache
 def compiled_loop_ok() -> bool:
     """Whether pymunk's float arrays are laid out as :func:`run_steps` reads them (then
-    steppers run their steps there; tests hold it bit for bit to the Python loop)."""
+    steppers run their steps there; tests hold it bit for bit to the Python loop). Never
+    with interpreted kernels (pymrecon.core.jit): the loop is compiled or nothing."""
+    if not jit.compiled():
+        return False
     try:
         from pymunk._chipmunk_cffi import ffi
 

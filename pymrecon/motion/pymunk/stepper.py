@@ -9,7 +9,7 @@ import numpy as np
 import pymunk.batch as batch
 from numpy.typing import NDArray
 
-from pymrecon.core import kernel, tracks, zones
+from pymrecon.core import jit, kernel, tracks, zones
 from pymrecon.core.tracks import Accumulators
 from pymrecon.motion.pymunk import chipmunk
 from pymrecon.motion.pymunk import pairs as pairs_module
@@ -91,7 +91,8 @@ class Stepper:
         self.candidate = (
             np.zeros(n, dtype=np.intp) if candidate is None else np.array(candidate, np.intp)
         )
-        self._constants = constants[self.order]  # a writable copy, in row order
+        # a copy in row order (rows move), as the kernels read it (pymrecon.core.jit)
+        self._constants = jit.records(constants[self.order])
         self._row_of = np.full(len(pairs.bodies), -1, dtype=np.intp)  #: body to row
         self._row_of[self.order] = np.arange(n)
         self._rows = np.empty(n + len(pairs.held), dtype=np.intp)
