@@ -207,7 +207,8 @@ INTERPRET_BODY_STEPS = 32_000
 def _choose_kernels(scenario: Any, dt_s: float | None) -> None:
     """Interpreted kernels for a simulation short enough (:data:`INTERPRET_BODY_STEPS`),
     else compiled (pymrecon.core.jit; PYMRECON_KERNELS overrides either: the same results
-    to the bit)."""
+    to the bit). Only where the process runs this one command (:func:`run`): a program
+    that calls :func:`main` keeps its kernels compiled for what it runs next."""
     from pymrecon.core import jit
 
     dt = dt_s if dt_s is not None and dt_s > 0 else scenario.simulation.dt_s
@@ -222,7 +223,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     from pymrecon.core import jit
 
-    jit.defer()  # compiled or interpreted: chosen once the scenario says how long it runs
+    if _ONE_COMMAND[0]:  # compiled or interpreted: chosen once the scenario is read
+        jit.defer()
     from pymrecon.forward import fill_crush_stiffness, simulate
     from pymrecon.inference.synthetic import extra_evidence_of, parse_items
     from pymrecon.io.atomic import write_bytes_atomic
@@ -240,7 +242,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from pymrecon.model.scenario import FRAME_RATE_RANGE_HZ
 
     scenario = load_scenario(args.scenario)
-    _choose_kernels(scenario, args.dt)
+    if _ONE_COMMAND[0]:
+        _choose_kernels(scenario, args.dt)
     # checked before anything is simulated or written
     items = parse_items(args.with_evidence, scenario) if args.with_evidence is not None else []
     chosen: dict[str, float] = {}
@@ -1490,6 +1493,9 @@ class _QuietWhenClosed:
 #: Set when a run was aborted (a second Ctrl-C or SIGTERM): :func:`run` then ends the
 #: process at once, not waiting in the interpreter's exit for a pool's threads.
 _ABORTED = [False]
+#: Set by :func:`run`: this process runs one command and ends (its choices, such as
+#: interpreted kernels for a short simulation, affect nothing after it).
+_ONE_COMMAND = [False]
 
 
 def run() -> None:
@@ -1497,6 +1503,7 @@ def run() -> None:
     the process at once (its checkpoint and outputs are already written atomically, its
     workers die with it), where the interpreter's exit could wait on a process pool's
     threads."""
+    _ONE_COMMAND[0] = True
     code = main()
     if _ABORTED[0]:
         for stream in (sys.stdout, sys.stderr):

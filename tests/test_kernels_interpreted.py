@@ -134,17 +134,18 @@ def test_the_choice_is_one_a_process():
 
 
 def _simulate(scenario: Path, kernels: str | None) -> subprocess.CompletedProcess[str]:
-    """`pymrecon simulate --json` in a fresh process; stderr ends with whether Numba was
-    imported."""
+    """`pymrecon simulate --json` in a fresh process, as the command runs; stderr ends
+    with whether Numba was imported."""
     env = {k: v for k, v in os.environ.items() if k != "PYMRECON_KERNELS"}
     if kernels is not None:
         env["PYMRECON_KERNELS"] = kernels
-    code = (
-        "import sys\n"
-        "from pymrecon.cli import main\n"
-        "rc = main(['simulate', '--json', sys.argv[1]])\n"
-        "print('NUMBA' if 'numba' in sys.modules else 'NO NUMBA', file=sys.stderr)\n"
-        "sys.exit(rc)\n"
+    code = (  # as the pymrecon command runs it (cli.run, which exits)
+        "import atexit, sys\n"
+        "atexit.register(lambda: print('NUMBA' if 'numba' in sys.modules else 'NO NUMBA',\n"
+        "                              file=sys.stderr))\n"
+        "sys.argv = ['pymrecon', 'simulate', '--json', sys.argv[1]]\n"
+        "from pymrecon.cli import run\n"
+        "run()\n"
     )
     return subprocess.run(
         [sys.executable, "-c", code, str(scenario)],
@@ -185,3 +186,22 @@ def test_simulate_interprets_a_short_simulation_and_compiles_a_long_one(scenario
     assert other.stderr.strip().splitlines()[-1] == ("NO NUMBA" if numba else "NUMBA")
     assert json.loads(chosen.stdout)["vehicles"]
     assert chosen.stdout == other.stdout
+
+
+def test_a_program_calling_main_keeps_its_kernels_compiled():
+    """cli.main in a program that goes on (a notebook, a script of several commands): a
+    short simulate chooses nothing for what follows."""
+    code = (
+        "import sys\n"
+        "from pymrecon.cli import main\n"
+        "from pymrecon.core import jit\n"
+        "assert main(['simulate', sys.argv[1]]) == 0\n"
+        "print(jit.mode(), 'numba' in sys.modules)\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "PYMRECON_KERNELS"}
+    run = subprocess.run(
+        [sys.executable, "-c", code, str(SCENARIOS / "oblique_lateral.toml")],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip().splitlines()[-1] == "compiled True"
