@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from pymrecon.algorithms.algorithm import Algorithm
 from pymrecon.algorithms.cmaes import CMAESRefinement
 from pymrecon.algorithms.ga import GeneticAlgorithm, NoPhysicalCandidate, SearchSettings
-from pymrecon.algorithms.sampler import TAU_MULTIPLE, EnsembleSampler
+from pymrecon.algorithms.sampler import TAU_MULTIPLE, Ensembles
 from pymrecon.errors import InputError
 from pymrecon.inference.diagnose import explain_no_physical_impact
 from pymrecon.inference.evaluation import AT_REST, Evaluation, rank_of_row
@@ -42,7 +42,13 @@ from pymrecon.inference.result import ReconstructionResult, Solution, scenario_w
 from pymrecon.inference.uncertainty import NEGLIGIBLE_MODE, Chain, Uncertainty, summarise
 from pymrecon.model.quantities import SPEED_MAX_KMH
 from pymrecon.model.scenario import Scenario
-from pymrecon.parallel.chunks import derived_chunk, evaluate_chunk, split, whitened_chunk
+from pymrecon.parallel.chunks import (
+    derived_chunk,
+    ensemble_round,
+    evaluate_chunk,
+    split,
+    whitened_chunk,
+)
 from pymrecon.parallel.runner import (
     BatchEvaluator,
     BatchProgress,
@@ -441,16 +447,16 @@ class _Search:
         walkers = settings.walkers_for(d)
         rng = np.random.default_rng(settings.seed)
         jacobians = [jacobian(whitened_one_space, fame[b][0], prior.support) for b in basins]
+        # each basin's ensembles, independent: each starts from its own draws
+        members = [b for b in basins for _ in range(settings.ensembles_for(d))]
+        jacobian_of = dict(zip(basins, jacobians, strict=True))
         starts = np.stack(
-            [
-                laplace_starts(fame[b][0], j, prior, walkers, rng)
-                for b, j in zip(basins, jacobians, strict=True)
-            ]
+            [laplace_starts(fame[b][0], jacobian_of[b], prior, walkers, rng) for b in members]
         )
         speeds = [i for i, n in enumerate(space.names) if n.endswith(".speed_kmh")]
-        sampler = EnsembleSampler(
+        sampler = Ensembles(
             starts,
-            np.stack([fame[b][0] for b in basins]),
+            np.stack([fame[b][0] for b in members]),
             prior.support,
             log_posterior,
             seed=settings.seed,
@@ -461,14 +467,6 @@ class _Search:
         if resume is not None:
             sampler.load_state_dict(resume["posterior"])
         on_checkpoint = self.on_checkpoint
-        # small batches: a Pymunk space's fixed cost outweighs splitting a few candidates
-        evaluate = BatchEvaluator(
-            problem,
-            self.evaluate.runner,
-            settings.evaluation_spaces,
-            self.batch_progress,
-            least=POSTERIOR_SPACE_CANDIDATES,
-        )
 
         def checkpoint() -> None:
             if on_checkpoint is not None:
@@ -480,7 +478,9 @@ class _Search:
             if self.should_stop is not None and self.should_stop():
                 checkpoint()
                 return None
-            row = sampler.tell(evaluate(sampler.ask(), placed=False))
+            # a round: each ensemble's steps as one task (on a worker of its own, where
+            # there are as many), its batches one space each: the same wherever they run
+            row = sampler.absorb(run.map(partial(ensemble_round, sent), sampler.tasks()))
             if row is not None:
                 if self.progress is not None:
                     self.progress({"phase": "posterior", **row, "ess_target": sampler.ess_target})
@@ -576,8 +576,6 @@ def distinct_basins(
     return chosen
 
 
-#: The fewest candidates of a posterior batch simulated in one Pymunk space.
-POSTERIOR_SPACE_CANDIDATES = 5
 #: Two candidates within this fraction of every gene's range are in one basin.
 BASIN_DISTANCE = 0.02
 #: Points on the line between two candidates where the posterior density is checked, and

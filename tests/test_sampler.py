@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from pymrecon.algorithms.sampler import EnsembleSampler
+from pymrecon.algorithms.sampler import Ensembles, EnsembleSampler, run_member
 from pymrecon.inference.posterior import Support
 from pymrecon.inference.uncertainty import interval
 
@@ -184,3 +184,86 @@ def test_intervals_of_a_linear_gaussian_model_cover_the_truth_90_percent():
             iv = interval(x[:, j], "")
             covered.append(iv["p05"] <= truth[j] <= iv["p95"])
     assert 0.80 <= np.mean(covered) <= 0.97
+
+
+# -- independent ensembles, a round a task -----------------------------------------------
+
+
+def make_ensembles(log_posterior, support, start, *, ensembles=2, walkers=16, seed=3,
+                   budget=200_000, ess=400):  # fmt: skip
+    rng = np.random.default_rng(seed)
+    d = len(start)
+    starts = np.asarray(start) + 1e-3 * rng.standard_normal((ensembles, walkers, d))
+    return Ensembles(
+        starts,
+        np.tile(np.asarray(start, float), (ensembles, 1)),
+        support,
+        log_posterior,
+        seed=seed,
+        max_evaluations=budget,
+        ess_target=ess,
+        watched=range(d),
+        check_every=25,
+    )
+
+
+def run_rounds(ensembles, order=None):
+    """Each round's tasks run one by one (in ``order``: a permutation of them), as the
+    workers would, then absorbed in the tasks' order."""
+    while not ensembles.done:
+        tasks = ensembles.tasks()
+        results = [None] * len(tasks)
+        for i in order or range(len(tasks)):
+            results[i] = run_member(tasks[i], lambda v: [None] * len(v))
+        ensembles.absorb(results)
+    return ensembles
+
+
+def test_independent_ensembles_recover_a_correlated_normal_and_agree():
+    s = run_rounds(make_ensembles(gaussian(MEAN, COV), box([-100] * 3, [100] * 3), MEAN,
+                                  ess=3000))  # fmt: skip
+    assert s.converged and s.stop_reason == "converged"
+    kept = s.kept()
+    assert kept.shape[1:] == (2, 16, 3)
+    ess = s.effective_samples()
+    assert np.all(ess >= 3000)
+    x = kept.reshape(-1, 3)
+    se = np.sqrt(np.diag(COV) / ess)
+    assert np.all(np.abs(x.mean(axis=0) - MEAN) < 4 * se)
+    np.testing.assert_allclose(np.cov(x.T), COV, rtol=0.15, atol=0.02)
+    # each ensemble alone samples the same normal (its own stream, its own walkers)
+    for e in range(2):
+        xe = kept[:, e].reshape(-1, 3)
+        assert np.all(np.abs(xe.mean(axis=0) - MEAN) < 4 * np.sqrt(2) * se)
+    assert not np.array_equal(kept[:, 0], kept[:, 1])
+
+
+def test_an_ensembles_chain_depends_on_its_own_stream_alone():
+    """Ensemble 0 of two gives the chain it gives with a third beside it, and the tasks
+    run in any order give the same: a round needs nothing from another ensemble."""
+    target, support = gaussian(MEAN, COV), box([-100] * 3, [100] * 3)
+    two = run_rounds(make_ensembles(target, support, MEAN, budget=4000, ess=1e9))
+    reverse = run_rounds(make_ensembles(target, support, MEAN, budget=4000, ess=1e9), [1, 0])
+    np.testing.assert_array_equal(np.array(two.chain), np.array(reverse.chain))
+    three = make_ensembles(target, support, MEAN, ensembles=3, budget=10**6, ess=1e9)
+    three.coords[:2] = make_ensembles(target, support, MEAN).coords  # the same starts
+    while three.steps < two.steps:
+        three.absorb([run_member(t, lambda v: [None] * len(v)) for t in three.tasks()])
+    np.testing.assert_array_equal(np.array(three.chain)[: two.steps, :2], np.array(two.chain))
+
+
+def test_independent_ensembles_stop_at_their_budget_and_resume_exactly():
+    target, support = gaussian(MEAN, COV), box([-100] * 3, [100] * 3)
+    whole = run_rounds(make_ensembles(target, support, MEAN, budget=5000))
+    assert not whole.converged and whole.stop_reason == "evaluation budget"
+    assert whole.evaluations <= 5000
+    part = make_ensembles(target, support, MEAN, budget=5000)
+    for _ in range(3):
+        part.absorb([run_member(t, lambda v: [None] * len(v)) for t in part.tasks()])
+    state = json.loads(json.dumps(part.state_dict()))
+    again = make_ensembles(target, support, MEAN, budget=5000)
+    again.load_state_dict(state)
+    run_rounds(again)
+    np.testing.assert_array_equal(np.array(again.chain), np.array(whole.chain))
+    np.testing.assert_array_equal(again.accepted, whole.accepted)
+    assert again.evaluations == whole.evaluations and again.trace[-1]["step"] == whole.steps

@@ -33,7 +33,7 @@ SMALL = dict(
     population=40,
     generations=10,
     refine_evaluations=1200,
-    posterior_walkers=32,
+    posterior_walkers=36,  # two ensembles of 18 (twice the 8 genes plus two)
     posterior_evaluations=40_000,
     posterior_ess=400,
 )
@@ -253,9 +253,22 @@ def test_a_corrupt_posterior_checkpoint_is_refused(tmp_path):
     from pymrecon.io.checkpoint import fingerprint, read_checkpoint, write_checkpoint
 
     key = fingerprint(scenario, settings)
-    for field, value in (("coords", "not base64!"), ("evaluations", 10**9), ("random", [1, 2])):
+    assert len(state["posterior"]["members"]) == settings.ensembles_for(8) == 2
+    for field, value in (
+        ("coords", "not base64!"),
+        ("evaluations", 10**9),
+        ("evaluations", state["posterior"]["evaluations"] + 1),  # not its ensembles' sum
+        ("members", state["posterior"]["members"][:1]),
+        ("members[1].random", [1, 2]),
+        ("members[0].start_round", -1),
+    ):
         bad = json.loads(json.dumps(state))
-        bad["posterior"][field] = value
+        name, _, member = field.partition("[")
+        if member:  # an ensemble's own field
+            index, _, key_of = member.partition("].")
+            bad["posterior"][name][int(index)][key_of] = value
+        else:
+            bad["posterior"][field] = value
         write_checkpoint(tmp_path / "c.json", key, bad)
         with pytest.raises(InputError) as exc:
             read_checkpoint(tmp_path / "c.json", key)

@@ -33,7 +33,6 @@ from deap import cma
 from pymrecon import __version__
 from pymrecon.algorithms.cmaes import samples_per_iteration
 from pymrecon.algorithms.logbook import COUNT_COLUMNS, LOGBOOK_COLUMNS, OBJECTIVE_COLUMNS
-from pymrecon.algorithms.sampler import MOVES
 from pymrecon.errors import InputError
 from pymrecon.inference.evaluation import (
     AT_REST,
@@ -652,6 +651,7 @@ class _State:
             _dict(state.get("posterior"), "posterior"),
             SearchSettings(**s).walkers_for(self.n),
             self.n,
+            SearchSettings(**s).ensembles_for(self.n),
             s["posterior_modes"],
             s["posterior_evaluations"],
         )
@@ -772,14 +772,13 @@ _POSTERIOR_KEYS = (
     "log_probs",
     "accepted",
     "evaluations",
-    "start_round",
+    "members",
     "trace",
     "stop_reason",
     "converged",
-    "random",
-    "step",
     "elapsed_s",
 )
+_MEMBER_KEYS = ("random", "evaluations", "start_round")
 _SEARCH_KEYS = ("logbook", "vectors", "evaluations", "stop_reason")
 
 
@@ -798,9 +797,11 @@ def _packed(value: Any, where: str, per: int) -> np.ndarray:
 
 
 def _check_posterior(
-    state: dict[str, Any], walkers: int, genes: int, most_ensembles: int, budget: int
-) -> None:
-    """The posterior sampler's state (pymrecon.algorithms.sampler.EnsembleSampler)."""
+    state: dict[str, Any], walkers: int, genes: int, ensembles_a_basin: int, most_basins: int,
+    budget: int,
+) -> None:  # fmt: skip
+    """The posterior sampler's state between two rounds
+    (pymrecon.algorithms.sampler.Ensembles)."""
     for key in state:
         if key not in _POSTERIOR_KEYS:
             _fail("posterior", f"has {_show(key)}, which the sampler's state has not")
@@ -809,8 +810,13 @@ def _check_posterior(
             _fail(f"posterior.{key}", "is missing")
     coords = _packed(state["coords"], "posterior.coords", walkers * genes)
     ensembles = len(coords) // (walkers * genes)
-    if not 1 <= ensembles <= most_ensembles:
-        _fail("posterior.coords", f"holds {ensembles} ensembles, not 1 to {most_ensembles}")
+    basins = ensembles // ensembles_a_basin
+    if ensembles % ensembles_a_basin or not 1 <= basins <= most_basins:
+        _fail(
+            "posterior.coords",
+            f"holds {ensembles} ensembles, not {ensembles_a_basin} for each of 1 to "
+            f"{most_basins} basins",
+        )
     if not np.all(np.isfinite(coords)):
         _fail("posterior.coords", "holds a number that is not finite")
     log_prob = _packed(state["log_prob"], "posterior.log_prob", ensembles * walkers)
@@ -828,35 +834,34 @@ def _check_posterior(
         _fail("posterior.accepted", f"must be whole numbers within [0, {steps}]")
     # the starting rounds may pass the budget before the first step (ensembles x walkers
     # each, START_ROUNDS + 2 at most), and the last step by one step
-    _int(state["evaluations"], "posterior.evaluations", 0, budget + 12 * ensembles * walkers)
-    _int(state["start_round"], "posterior.start_round", 0, 100)
+    most = budget + 12 * ensembles * walkers
+    evaluations = _int(state["evaluations"], "posterior.evaluations", 0, most)
+    members = _list(state["members"], "posterior.members", ensembles)
+    total = 0
+    for i, member in enumerate(members):
+        where = f"posterior.members[{i}]"
+        member = _dict(member, where)
+        for key in member:
+            if key not in _MEMBER_KEYS:
+                _fail(where, f"has {_show(key)}, which an ensemble's state has not")
+        total += _int(member.get("evaluations", _MISSING), f"{where}.evaluations", 0, most)
+        _int(member.get("start_round", _MISSING), f"{where}.start_round", 0, 100)
+        random = member.get("random", _MISSING)
+        kind, words, pos, has_gauss, gauss = _list(random, f"{where}.random", 5)
+        if kind != "MT19937":
+            _fail(f"{where}.random[0]", f"is {_show(kind)}, not MT19937")
+        _mt_words(words, f"{where}.random[1]", 624)
+        _int(pos, f"{where}.random[2]", 0, 624)
+        _int(has_gauss, f"{where}.random[3]", 0, 1)
+        _number(gauss, f"{where}.random[4]")
+    if total != evaluations:
+        _fail("posterior.evaluations", f"is {evaluations}, but its ensembles count {total}")
     for i, row in enumerate(_list(state["trace"], "posterior.trace")):
         _dict(row, f"posterior.trace[{i}]")
     if state["stop_reason"] not in ("", "converged", "evaluation budget"):
         _fail("posterior.stop_reason", f"is {_show(state['stop_reason'])}")
     if type(state["converged"]) is not bool:
         _fail("posterior.converged", "is missing or not true/false")
-    kind, words, pos, has_gauss, gauss = _list(state["random"], "posterior.random", 5)
-    if kind != "MT19937":
-        _fail("posterior.random[0]", f"is {_show(kind)}, not MT19937")
-    _mt_words(words, "posterior.random[1]", 624)
-    _int(pos, "posterior.random[2]", 0, 624)
-    _int(has_gauss, "posterior.random[3]", 0, 1)
-    _number(gauss, "posterior.random[4]")
-    step = state["step"]
-    if step is not None:
-        step = _dict(step, "posterior.step")
-        nsplits = _int(step.get("nsplits", _MISSING), "posterior.step.nsplits", 2, 2)
-        _int(step.get("move", _MISSING), "posterior.step.move", 0, len(MOVES) - 1)
-        _int(step.get("next", _MISSING), "posterior.step.next", 1, nsplits - 1)
-        inds = _array(step.get("inds", _MISSING), "posterior.step.inds", (ensembles, walkers))
-        if np.any((inds < 0) | (inds >= nsplits) | (inds % 1 != 0)):
-            _fail("posterior.step.inds", f"must be sub-ensembles 0 to {nsplits - 1}")
-        for e, row in enumerate(inds):  # the split of a step: halves of equal size
-            if sorted(np.bincount(row.astype(int), minlength=nsplits)) != sorted(
-                np.bincount(np.arange(walkers) % nsplits, minlength=nsplits)
-            ):
-                _fail(f"posterior.step.inds[{e}]", "does not split the walkers in halves")
     _number(state["elapsed_s"], "posterior.elapsed_s", 0.0)
 
 

@@ -44,8 +44,13 @@ class SearchSettings:
     refine_population: int = 40  #: CMA-ES samples per iteration (0: 2 x (4 + 3 ln n))
     #: Sample the posterior after the search (pymrecon.algorithms.sampler): the intervals.
     posterior: bool = True
-    #: Walkers of each ensemble (raised to twice the genes where that is more).
+    #: Walkers of each basin, shared among its ensembles (each raised to twice the genes
+    #: plus two where that is more).
     posterior_walkers: int = 48
+    #: Independent ensembles of each basin (fewer where each would have fewer than twice
+    #: the genes plus two walkers): each advances a round (50 steps) on a worker of its
+    #: own between convergence checks.
+    posterior_ensembles: int = 2
     #: The sampler's budget of simulated candidates; it stops sooner once converged.
     posterior_evaluations: int = 200_000
     #: The effective sample size every speed must reach before intervals are reported.
@@ -81,6 +86,7 @@ class SearchSettings:
             ("posterior_evaluations", self.posterior_evaluations >= 1000, "must be >= 1000"),
             ("posterior_ess", 10 <= self.posterior_ess <= 1_000_000, "must be 10 to 1e6"),
             ("posterior_modes", 1 <= self.posterior_modes <= 10, "must be 1 to 10"),
+            ("posterior_ensembles", 1 <= self.posterior_ensembles <= 16, "must be 1 to 16"),
             (
                 "refine_evaluations",
                 self.refine_evaluations == 0
@@ -99,10 +105,18 @@ class SearchSettings:
     def names(cls) -> tuple[str, ...]:
         return tuple(f.name for f in fields(cls))
 
+    def ensembles_for(self, genes: int) -> int:
+        """The independent posterior ensembles of each basin for ``genes`` genes:
+        posterior_ensembles, but only as many as give each at least 2 x genes + 2 of the
+        basin's walkers (an ensemble move needs more walkers than dimensions)."""
+        least = 2 * genes + 2
+        return max(1, min(self.posterior_ensembles, max(self.posterior_walkers, least) // least))
+
     def walkers_for(self, genes: int) -> int:
-        """The walkers of each posterior ensemble for ``genes`` genes: posterior_walkers, but
-        at least 2 x genes + 2 (an ensemble move needs more walkers than dimensions), even."""
-        walkers = max(self.posterior_walkers, 2 * genes + 2)
+        """The walkers of each posterior ensemble for ``genes`` genes: posterior_walkers
+        (at least 2 x genes + 2) shared among :meth:`ensembles_for`, even."""
+        total = max(self.posterior_walkers, 2 * genes + 2)
+        walkers = -(-total // self.ensembles_for(genes))
         return walkers + walkers % 2
 
     def updated(self, **overrides: Any) -> SearchSettings:

@@ -22,15 +22,13 @@ if TYPE_CHECKING:  # the annotations only: cutting a batch needs none of the sea
 MAX_SPACE_CANDIDATES = 500
 
 
-def spaces_for(candidates: int, evaluation_spaces: int, least: int = 1) -> int:
+def spaces_for(candidates: int, evaluation_spaces: int) -> int:
     """How many Pymunk spaces a batch of ``candidates`` is split into: ``evaluation_spaces``
-    (more for a large batch), fewer where a space would get fewer than ``least``
-    candidates (a space's fixed cost outweighs a small share of a batch)."""
+    (more for a large batch), never more than the candidates."""
     if candidates <= 0:
         return 1
     needed = math.ceil(candidates / MAX_SPACE_CANDIDATES)
-    wanted = min(max(evaluation_spaces, needed), candidates)
-    return max(1, min(wanted, candidates // max(least, 1)))
+    return max(1, min(max(evaluation_spaces, needed), candidates))
 
 
 def split(items: Sequence[Any], parts: int) -> list[Sequence[Any]]:
@@ -58,3 +56,11 @@ def derived_chunk(problem: ReconstructionProblem, vectors: Any) -> Any:
 def whitened_chunk(problem: ReconstructionProblem, chunk: Sequence[Sequence[float]]) -> Any:
     """One chunk's whitened residuals (ReconstructionProblem.whitened_many, one space)."""
     return problem.whitened_many(chunk)
+
+
+def ensemble_round(problem: ReconstructionProblem, task: dict[str, Any]) -> dict[str, Any]:
+    """One posterior ensemble's round (pymrecon.algorithms.sampler.run_member), each of
+    its batches simulated in one Pymunk space: the same wherever it runs."""
+    from pymrecon.algorithms.sampler import run_member
+
+    return run_member(task, lambda vectors: problem.evaluate_many(vectors, placed=False))

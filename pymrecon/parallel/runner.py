@@ -132,8 +132,7 @@ class BatchEvaluator:
     """Evaluates batches of candidates of ``problem`` through ``runner``: each batch cut
     into ``evaluation_spaces`` consecutive chunks (more above
     :data:`pymrecon.parallel.chunks.MAX_SPACE_CANDIDATES` per chunk), each simulated in a
-    Pymunk space of its own, but never fewer than ``least`` candidates to a space (the
-    posterior's small batches). ``progress`` hears of each chunk done."""
+    Pymunk space of its own. ``progress`` hears of each chunk done."""
 
     def __init__(
         self,
@@ -141,13 +140,11 @@ class BatchEvaluator:
         runner: Runner,
         evaluation_spaces: int,
         progress: BatchProgress | None = None,
-        least: int = 1,
     ) -> None:
         self.problem = problem
         self.runner = runner
         self.evaluation_spaces = evaluation_spaces
         self.progress = progress
-        self.least = least  #: the fewest candidates a space is given (see spaces_for)
 
     def __call__(
         self, vectors: Sequence[Sequence[float]], placed: bool = False
@@ -156,7 +153,7 @@ class BatchEvaluator:
         candidate moved to its best placement (see ReconstructionProblem.evaluate_many)."""
         if not vectors:
             return []
-        parts = split(vectors, spaces_for(len(vectors), self.evaluation_spaces, self.least))
+        parts = split(vectors, spaces_for(len(vectors), self.evaluation_spaces))
         done = 0
 
         def tick(out: list[Evaluation]) -> None:
