@@ -153,8 +153,8 @@ class _Chains:
         out = np.full((e, d), np.inf)
         if len(kept) < 20:
             return out
-        for i in range(e):
-            x = kept[:, i]  # (steps, W, d)
+        for group in self._pools():
+            x = kept[:, group].reshape(len(kept), -1, d)  # (steps, walkers of the pool, d)
             for j in range(d):
                 moved = np.ptp(x[..., j], axis=0) > 0  # a walker stuck all along: no series
                 if np.count_nonzero(moved) < 2:
@@ -162,8 +162,13 @@ class _Chains:
                 tau = float(integrated_time(x[:, moved, j : j + 1], tol=0, quiet=True)[0])
                 # per walker of the ensemble: a walker that never moved adds no sample
                 tau *= x.shape[1] / np.count_nonzero(moved)
-                out[i, j] = tau if np.isfinite(tau) else np.inf
+                out[group, j] = tau if np.isfinite(tau) else np.inf
         return out
+
+    def _pools(self) -> list[list[int]]:
+        """The ensembles whose walkers estimate one autocorrelation time together: each
+        alone (ensembles in lockstep need not follow the same dynamics)."""
+        return [[i] for i in range(self.shape[0])]
 
     def effective_samples(self, tau: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         """The effective sample size of each gene over all ensembles (d,)."""
@@ -468,6 +473,15 @@ class Ensembles(_Chains):
             self.members.append(
                 {"random": _random_state(stream), "evaluations": 0, "start_round": 0}
             )
+
+    def _pools(self) -> list[list[int]]:
+        """The ensembles of one basin (the same basin best) estimate their autocorrelation
+        time together: independent, they follow the same dynamics, and their pooled
+        walkers give a steadier estimate than each ensemble's alone."""
+        groups: dict[bytes, list[int]] = {}
+        for i, best in enumerate(self.basin):
+            groups.setdefault(np.ascontiguousarray(best).tobytes(), []).append(i)
+        return list(groups.values())
 
     def tasks(self) -> list[dict[str, Any]]:
         """The round's work, one task an ensemble (for :func:`run_member`)."""
