@@ -267,3 +267,26 @@ def test_independent_ensembles_stop_at_their_budget_and_resume_exactly():
     np.testing.assert_array_equal(np.array(again.chain), np.array(whole.chain))
     np.testing.assert_array_equal(again.accepted, whole.accepted)
     assert again.evaluations == whole.evaluations and again.trace[-1]["step"] == whole.steps
+
+
+@pytest.mark.parametrize(
+    ("walkers", "ensembles", "genes", "expected"),
+    [
+        (48, 2, 8, (2, 24)),  # the default: two of 24 for the paper cases' 8 genes
+        (48, 2, 11, (2, 24)),  # 24 = 2 x 11 + 2 still
+        (48, 2, 12, (1, 48)),  # 26 needed: one ensemble of all 48
+        (24, 2, 8, (1, 24)),  # a study's 24 walkers: one ensemble
+        (36, 2, 8, (2, 18)),
+        (48, 1, 8, (1, 48)),
+        (10, 2, 8, (1, 18)),  # never fewer than 2 x genes + 2
+        (100, 4, 8, (4, 26)),  # 25 each, made even
+    ],
+)
+def test_a_basins_walkers_are_shared_among_ensembles_of_enough_walkers(
+    walkers, ensembles, genes, expected
+):
+    from pymrecon.model.settings import SearchSettings
+
+    s = SearchSettings(posterior_walkers=walkers, posterior_ensembles=ensembles)
+    assert (s.ensembles_for(genes), s.walkers_for(genes)) == expected
+    assert s.walkers_for(genes) >= 2 * genes + 2 and s.walkers_for(genes) % 2 == 0

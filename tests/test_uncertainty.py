@@ -210,6 +210,20 @@ def test_result_json_posterior_csv_and_figures(lateral, tmp_path):
     assert np.all((headings > -180) & (headings <= 180))
 
 
+def test_the_posterior_is_the_same_with_one_worker_or_two_and_its_ensembles_agree():
+    """Each basin's two ensembles advance a round at a time on workers of their own: the
+    samples do not depend on the worker count, and the two sample one mode."""
+    scenario = load_scenario(LATERAL)
+    settings = settings_from_scenario(scenario, **{**SMALL, "posterior_evaluations": 8000})
+    assert settings.ensembles_for(8) == 2 and settings.walkers_for(8) == 18
+    one = reconstruct(scenario, settings, workers=1)
+    two = reconstruct(scenario, settings, workers=2)
+    np.testing.assert_array_equal(two.uncertainty.samples, one.uncertainty.samples)
+    assert two.uncertainty.diagnostics == one.uncertainty.diagnostics
+    modes = one.uncertainty.diagnostics["modes"]
+    assert len(modes) == 1 and modes[0]["ensembles"] == [0, 1]
+
+
 def test_posterior_resumes_to_the_same_result(tmp_path):
     """Stopped in the posterior phase and resumed from its checkpoint: the same samples as
     an uninterrupted run (same seed)."""

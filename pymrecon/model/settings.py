@@ -55,7 +55,8 @@ class SearchSettings:
     posterior_evaluations: int = 200_000
     #: The effective sample size every speed must reach before intervals are reported.
     posterior_ess: int = 1000
-    #: The most basins of the search (distinct good candidates) sampled, one ensemble each.
+    #: The most basins of the search (distinct good candidates) sampled, each by its own
+    #: ensembles (posterior_ensembles).
     posterior_modes: int = 3
 
     def __post_init__(self) -> None:
