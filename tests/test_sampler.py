@@ -37,13 +37,15 @@ def run(sampler):
     return sampler
 
 
-def make(log_posterior, support, start, *, walkers=24, seed=3, budget=200_000, ess=400):
+def make(log_posterior, support, start, *, walkers=24, seed=3, budget=200_000, ess=400,
+         ensembles=1, kind=EnsembleSampler):  # fmt: skip
+    """A sampler (``kind``) of ``ensembles`` x ``walkers`` started about ``start``."""
     rng = np.random.default_rng(seed)
     d = len(start)
-    starts = np.asarray(start) + 1e-3 * rng.standard_normal((1, walkers, d))
-    return EnsembleSampler(
+    starts = np.asarray(start) + 1e-3 * rng.standard_normal((ensembles, walkers, d))
+    return kind(
         starts,
-        np.asarray([start], float),
+        np.tile(np.asarray(start, float), (ensembles, 1)),
         support,
         log_posterior,
         seed=seed,
@@ -189,22 +191,9 @@ def test_intervals_of_a_linear_gaussian_model_cover_the_truth_90_percent():
 # -- independent ensembles, a round a task -----------------------------------------------
 
 
-def make_ensembles(log_posterior, support, start, *, ensembles=2, walkers=16, seed=3,
-                   budget=200_000, ess=400):  # fmt: skip
-    rng = np.random.default_rng(seed)
-    d = len(start)
-    starts = np.asarray(start) + 1e-3 * rng.standard_normal((ensembles, walkers, d))
-    return Ensembles(
-        starts,
-        np.tile(np.asarray(start, float), (ensembles, 1)),
-        support,
-        log_posterior,
-        seed=seed,
-        max_evaluations=budget,
-        ess_target=ess,
-        watched=range(d),
-        check_every=25,
-    )
+def make_ensembles(log_posterior, support, start, *, ensembles=2, walkers=16, **options):
+    return make(log_posterior, support, start, ensembles=ensembles, walkers=walkers,
+                kind=Ensembles, **options)  # fmt: skip
 
 
 def run_rounds(ensembles, order=None):

@@ -67,7 +67,8 @@ LogPosterior = Callable[[NDArray[np.float64], Sequence[Evaluation]], NDArray[np.
 class _Chains:
     """What both samplers keep and check: the chain of every ensemble step by step, the
     acceptances, the evaluations spent, and the convergence checks (the module's
-    docstring). A subclass sets the attributes of :meth:`_init_chains`."""
+    docstring), from the arguments both take; a subclass makes its random streams
+    (:meth:`_streams`)."""
 
     coords: NDArray[np.float64]  #: (E, W, d) where the walkers are
     log_prob: NDArray[np.float64]  #: (E, W) their log-posterior
@@ -83,19 +84,26 @@ class _Chains:
     watched: tuple[int, ...]
     check_every: int
 
-    def _init_chains(
+    def __init__(
         self,
         starts: NDArray[np.float64],
+        basin: NDArray[np.float64],
+        support: Support,
+        log_posterior: LogPosterior,
         *,
+        seed: int,
         max_evaluations: int,
         ess_target: float,
         watched: Sequence[int],
-        check_every: int,
-        elapsed_s: float,
+        check_every: int = 50,
+        elapsed_s: float = 0.0,
     ) -> None:
         starts = np.array(starts, dtype=float)
         if starts.ndim != 3 or starts.shape[1] < 4:
             raise ValueError("starts must be (ensembles, walkers >= 4, genes)")
+        self.support = support
+        self.log_posterior = log_posterior
+        self.basin = np.array(basin, dtype=float)
         self.max_evaluations = int(max_evaluations)
         self.ess_target = float(ess_target)
         self.watched = tuple(int(i) for i in watched)
@@ -111,6 +119,11 @@ class _Chains:
         self.converged = False
         self._elapsed0 = float(elapsed_s)
         self._clock = time.perf_counter()
+        self._streams(seed)
+
+    def _streams(self, seed: int) -> None:
+        """The random streams from ``seed`` (and what else a subclass keeps)."""
+        raise NotImplementedError
 
     @property
     def done(self) -> bool:
@@ -217,31 +230,7 @@ class EnsembleSampler(_Chains):
 
     phase = "posterior"
 
-    def __init__(
-        self,
-        starts: NDArray[np.float64],
-        basin: NDArray[np.float64],
-        support: Support,
-        log_posterior: LogPosterior,
-        *,
-        seed: int,
-        max_evaluations: int,
-        ess_target: float,
-        watched: Sequence[int],
-        check_every: int = 50,
-        elapsed_s: float = 0.0,
-    ) -> None:
-        self._init_chains(
-            starts,
-            max_evaluations=max_evaluations,
-            ess_target=ess_target,
-            watched=watched,
-            check_every=check_every,
-            elapsed_s=elapsed_s,
-        )
-        self.support = support
-        self.log_posterior = log_posterior
-        self.basin = np.array(basin, dtype=float)
+    def _streams(self, seed: int) -> None:
         self.moves = [(cls(), weight) for cls, weight in MOVES]
         self.random = np.random.RandomState(seed)  # emcee's moves draw from a RandomState
         self.start_round = 0
@@ -439,36 +428,11 @@ class Ensembles(_Chains):
 
     phase = "posterior"
 
-    def __init__(
-        self,
-        starts: NDArray[np.float64],
-        basin: NDArray[np.float64],
-        support: Support,
-        log_posterior: LogPosterior,
-        *,
-        seed: int,
-        max_evaluations: int,
-        ess_target: float,
-        watched: Sequence[int],
-        check_every: int = 50,
-        elapsed_s: float = 0.0,
-    ) -> None:
-        if check_every < 1:
+    def _streams(self, seed: int) -> None:
+        if self.check_every < 1:
             raise ValueError("check_every must be at least 1")
-        self._init_chains(
-            starts,
-            max_evaluations=max_evaluations,
-            ess_target=ess_target,
-            watched=watched,
-            check_every=check_every,
-            elapsed_s=elapsed_s,
-        )
-        self.support = support
-        self.log_posterior = log_posterior
-        self.basin = np.array(basin, dtype=float)
-        e = self.shape[0]
         self.members: list[dict[str, Any]] = []  #: each ensemble's stream and counts
-        for i in range(e):
+        for i in range(self.shape[0]):
             stream = np.random.RandomState(np.random.SeedSequence([seed, i]).generate_state(4))
             self.members.append(
                 {"random": _random_state(stream), "evaluations": 0, "start_round": 0}
