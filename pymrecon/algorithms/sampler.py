@@ -418,7 +418,7 @@ class Ensembles(_Chains):
     ``starts`` (E, W, d), ``basin`` (E, d), ``support``, ``log_posterior``, ``watched``,
     ``max_evaluations``, ``ess_target`` and ``check_every`` as :class:`EnsembleSampler`'s;
     ensemble e draws from a RandomState seeded by (``seed``, e). A round:
-    :meth:`tasks` (one a ensemble, each whole: its walkers, its random stream, the steps to
+    :meth:`tasks` (one for each ensemble, whole: its walkers, its random stream, the steps to
     take), :func:`run_member` of each, anywhere and in any order, then :meth:`absorb` of
     their results in the order of the tasks, which appends the steps to the chain and
     makes the convergence check. A round ends at the next multiple of ``check_every``
