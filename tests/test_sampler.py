@@ -196,6 +196,11 @@ def make_ensembles(log_posterior, support, start, *, ensembles=2, walkers=16, **
                 kind=Ensembles, **options)  # fmt: skip
 
 
+def one_round(ensembles):
+    """A round's tasks run here, in order, and absorbed (placeholder evaluations)."""
+    return ensembles.absorb([run_member(t, lambda v: [None] * len(v)) for t in ensembles.tasks()])
+
+
 def run_rounds(ensembles, order=None):
     """Each round's tasks run one by one (in ``order``: a permutation of them), as the
     workers would, then absorbed in the tasks' order."""
@@ -237,7 +242,7 @@ def test_an_ensembles_chain_depends_on_its_own_stream_alone():
     three = make_ensembles(target, support, MEAN, ensembles=3, budget=10**6, ess=1e9)
     three.coords[:2] = make_ensembles(target, support, MEAN).coords  # the same starts
     while three.steps < two.steps:
-        three.absorb([run_member(t, lambda v: [None] * len(v)) for t in three.tasks()])
+        one_round(three)
     np.testing.assert_array_equal(np.array(three.chain)[: two.steps, :2], np.array(two.chain))
 
 
@@ -248,7 +253,7 @@ def test_independent_ensembles_stop_at_their_budget_and_resume_exactly():
     assert whole.evaluations <= 5000
     part = make_ensembles(target, support, MEAN, budget=5000)
     for _ in range(3):
-        part.absorb([run_member(t, lambda v: [None] * len(v)) for t in part.tasks()])
+        one_round(part)
     state = json.loads(json.dumps(part.state_dict()))
     again = make_ensembles(target, support, MEAN, budget=5000)
     again.load_state_dict(state)

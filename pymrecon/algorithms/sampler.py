@@ -125,6 +125,36 @@ class _Chains:
         """The random streams from ``seed`` (and what else a subclass keeps)."""
         raise NotImplementedError
 
+    def _chain_state(self) -> dict[str, Any]:
+        """The state both samplers save, JSON-ready; arrays as base64 of little-endian
+        float64."""
+        return {
+            "coords": _pack(self.coords),
+            "log_prob": _pack(self.log_prob),
+            "chain": _pack(np.array(self.chain).reshape(-1)),
+            "log_probs": _pack(np.array(self.log_probs).reshape(-1)),
+            "accepted": self.accepted.tolist(),
+            "evaluations": self.evaluations,
+            "trace": [dict(r) for r in self.trace],
+            "stop_reason": self.stop_reason,
+            "converged": self.converged,
+            "elapsed_s": self.elapsed_s(),
+        }
+
+    def _load_chain_state(self, state: dict[str, Any]) -> None:
+        e, w, d = self.shape
+        self.coords = _unpack(state["coords"]).reshape(e, w, d)
+        self.log_prob = _unpack(state["log_prob"]).reshape(e, w)
+        self.chain = list(_unpack(state["chain"]).reshape(-1, e, w, d))
+        self.log_probs = list(_unpack(state["log_probs"]).reshape(-1, e, w))
+        self.accepted = np.array(state["accepted"], dtype=np.int64).reshape(e, w)
+        self.evaluations = int(state["evaluations"])
+        self.trace = [dict(r) for r in state["trace"]]
+        self.stop_reason = str(state["stop_reason"])
+        self.converged = bool(state["converged"])
+        self._elapsed0 = float(state["elapsed_s"])
+        self._clock = time.perf_counter()
+
     @property
     def done(self) -> bool:
         return bool(self.stop_reason)
@@ -361,16 +391,8 @@ class EnsembleSampler(_Chains):
             raise AskTellError("the sampler's state is saved after a tell() only")
         step = self._step
         return {
-            "coords": _pack(self.coords),
-            "log_prob": _pack(self.log_prob),
-            "chain": _pack(np.array(self.chain).reshape(-1)),
-            "log_probs": _pack(np.array(self.log_probs).reshape(-1)),
-            "accepted": self.accepted.tolist(),
-            "evaluations": self.evaluations,
+            **self._chain_state(),
             "start_round": self.start_round,
-            "trace": [dict(r) for r in self.trace],
-            "stop_reason": self.stop_reason,
-            "converged": self.converged,
             "random": _random_state(self.random),
             "step": None
             if step is None
@@ -380,22 +402,11 @@ class EnsembleSampler(_Chains):
                 "inds": [i.tolist() for i in step["inds"]],
                 "next": step["next"],
             },
-            "elapsed_s": self.elapsed_s(),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        e, w, d = self.shape
-        self.coords = _unpack(state["coords"]).reshape(e, w, d)
-        self.log_prob = _unpack(state["log_prob"]).reshape(e, w)
-        chain = _unpack(state["chain"]).reshape(-1, e, w, d)
-        self.chain = list(chain)
-        self.log_probs = list(_unpack(state["log_probs"]).reshape(-1, e, w))
-        self.accepted = np.array(state["accepted"], dtype=np.int64).reshape(e, w)
-        self.evaluations = int(state["evaluations"])
+        self._load_chain_state(state)
         self.start_round = int(state["start_round"])
-        self.trace = [dict(r) for r in state["trace"]]
-        self.stop_reason = str(state["stop_reason"])
-        self.converged = bool(state["converged"])
         _set_random(self.random, state["random"])
         step = state["step"]
         self._step = (
@@ -408,8 +419,6 @@ class EnsembleSampler(_Chains):
                 "next": int(step["next"]),
             }
         )
-        self._elapsed0 = float(state["elapsed_s"])
-        self._clock = time.perf_counter()
 
 
 class Ensembles(_Chains):
@@ -495,28 +504,10 @@ class Ensembles(_Chains):
     def state_dict(self) -> dict[str, Any]:
         """The whole state, JSON-ready (between rounds); arrays as base64 of
         little-endian float64."""
-        return {
-            "coords": _pack(self.coords),
-            "log_prob": _pack(self.log_prob),
-            "chain": _pack(np.array(self.chain).reshape(-1)),
-            "log_probs": _pack(np.array(self.log_probs).reshape(-1)),
-            "accepted": self.accepted.tolist(),
-            "evaluations": self.evaluations,
-            "members": [dict(m) for m in self.members],
-            "trace": [dict(r) for r in self.trace],
-            "stop_reason": self.stop_reason,
-            "converged": self.converged,
-            "elapsed_s": self.elapsed_s(),
-        }
+        return {**self._chain_state(), "members": [dict(m) for m in self.members]}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        e, w, d = self.shape
-        self.coords = _unpack(state["coords"]).reshape(e, w, d)
-        self.log_prob = _unpack(state["log_prob"]).reshape(e, w)
-        self.chain = list(_unpack(state["chain"]).reshape(-1, e, w, d))
-        self.log_probs = list(_unpack(state["log_probs"]).reshape(-1, e, w))
-        self.accepted = np.array(state["accepted"], dtype=np.int64).reshape(e, w)
-        self.evaluations = int(state["evaluations"])
+        self._load_chain_state(state)
         self.members = [
             {
                 "random": list(m["random"]),
@@ -525,11 +516,6 @@ class Ensembles(_Chains):
             }
             for m in state["members"]
         ]
-        self.trace = [dict(r) for r in state["trace"]]
-        self.stop_reason = str(state["stop_reason"])
-        self.converged = bool(state["converged"])
-        self._elapsed0 = float(state["elapsed_s"])
-        self._clock = time.perf_counter()
 
 
 def run_member(
